@@ -1,0 +1,64 @@
+"""Discrete-time LQR on the zero-order-hold upright model.
+
+``J = sum_k x_k^T Q x_k + u_k^T R u_k`` minimised by ``u_k = -K x_k``, with
+``K = (R + Bd^T S Bd)^-1 Bd^T S Ad`` and S the stabilising solution of the
+discrete algebraic Riccati equation (PAPER.md section 3.3).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from pydrake.systems.controllers import DiscreteTimeLinearQuadraticRegulator
+
+from acrobot_drake.linearization import LinearModel, upright_linear_model
+from acrobot_drake.scenario import Scenario
+
+
+def design_lqr(*, Ad: np.ndarray, Bd: np.ndarray, Q: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Drake's ``DiscreteTimeLinearQuadraticRegulator`` on (Ad, Bd, Q, R).
+
+    Args:
+        Ad: (n, n), Bd: (n, m) discrete model.
+        Q: (n, n) symmetric PSD state weight. R: (m, m) symmetric PD input weight.
+
+    Returns:
+        (K, S): gain (m, n) with u = -K x, and the Riccati solution S (n, n);
+        the optimal cost from x0 is x0^T S x0.
+    """
+    K, S = DiscreteTimeLinearQuadraticRegulator(Ad, Bd, Q, R)
+    return np.asarray(K), np.asarray(S)
+
+
+@dataclasses.dataclass(frozen=True)
+class Design:
+    """What every controller of one scenario is designed from (public order).
+
+    Attributes:
+        model: the upright linear model at the scenario's dt.
+        Q: (4, 4) state weight. R: (1, 1) input weight, 1/(N*m)^2.
+        K: (1, 4) DLQR gain, N*m per unit state. S: (4, 4) DARE solution.
+        torque_limit: |u| bound in N*m (inf for none).
+    """
+
+    model: LinearModel
+    Q: np.ndarray
+    R: np.ndarray
+    K: np.ndarray
+    S: np.ndarray
+    torque_limit: float
+
+    def saturated_lqr(self, x: np.ndarray) -> float:
+        """u = clip(-K x, -torque_limit, torque_limit), in N*m."""
+        u = -float(self.K[0] @ x)
+        return float(np.clip(u, -self.torque_limit, self.torque_limit))
+
+
+def design_for(scenario: Scenario) -> Design:
+    """Linearises, discretises and designs the DLQR for a (validated) scenario."""
+    model = upright_linear_model(scenario.dt)
+    Q = scenario.Q_array
+    R = np.array([[float(scenario.R)]])
+    K, S = design_lqr(Ad=model.Ad, Bd=model.Bd, Q=Q, R=R)
+    return Design(model=model, Q=Q, R=R, K=K, S=S, torque_limit=float(scenario.torque_limit))

@@ -1,0 +1,79 @@
+"""Metrics of a logged trajectory, all computed from the logs alone.
+
+Definitions (public state, SI units):
+
+- ``peak_abs[s]``: max_k |s_k| over the run, per state s.
+- ``settling_time_s[s]``: the time after which |s| stays within 2% of its
+  ``peak_abs``: t_{j+1} for the last sample j with |s_j| > 0.02 * peak_abs, 0 if
+  no sample exceeds it, and None (JSON null) if the final sample still does
+  (the signal had not settled when the run ended).
+- ``max_abs_u``: max_k |u_k|, N*m.
+- ``cost``: sum_k x_k^T Q x_k + R u_k^2 over the logged steps, with one Q, R
+  (the scenario's) for every controller, so the numbers are comparable.
+- ``final_state_norm``: ||x(T)||_2 at the end time T (mixed rad and rad/s, as in
+  the paper's state).
+- ``fallbacks``: steps where the controller fell back to saturated LQR.
+- ``solve_time_ms``: median, p99 and max of the controller's per-step wall
+  time, ms (for controllers that solve an optimisation problem).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from acrobot_drake.simulate import Trajectory
+from acrobot_drake.state import PUBLIC_STATE_NAMES
+
+#: Fraction of the peak that bounds the settling band.
+SETTLING_BAND = 0.02
+
+
+def settling_time(t: np.ndarray, signal: np.ndarray, *, dt: float, band: float = SETTLING_BAND) -> float | None:
+    """Time after which |signal| stays within ``band`` * its peak absolute value.
+
+    Args:
+        t: (K,) sample times, s. signal: (K,) samples. dt: sample period, s.
+
+    Returns:
+        Seconds, or None if the last sample is still outside the band.
+    """
+    magnitude = np.abs(np.asarray(signal, dtype=float))
+    peak = float(magnitude.max()) if magnitude.size else 0.0
+    outside = np.nonzero(magnitude > band * peak)[0]
+    if peak == 0.0 or outside.size == 0:
+        return 0.0
+    last = int(outside[-1])
+    if last == magnitude.size - 1:
+        return None
+    return float(t[last] + dt)
+
+
+def compute_metrics(trajectory: Trajectory, *, Q: np.ndarray, R: float, dt: float, solves: bool) -> dict:
+    """The metrics of one trajectory (see the module docstring).
+
+    Args:
+        trajectory: the logged run.
+        Q: (4, 4) common state weight. R: common input weight, 1/(N*m)^2.
+        dt: control period, s.
+        solves: whether the controller solves an optimisation problem (then
+            ``solve_time_ms`` is reported).
+    """
+    x, u = trajectory.x, trajectory.u
+    metrics = {
+        "settling_time_s": {
+            name: settling_time(trajectory.t, x[:, i], dt=dt) for i, name in enumerate(PUBLIC_STATE_NAMES)
+        },
+        "peak_abs": {name: float(np.abs(x[:, i]).max()) for i, name in enumerate(PUBLIC_STATE_NAMES)},
+        "max_abs_u": float(np.abs(u).max()),
+        "cost": float(np.einsum("ki,ij,kj->", x, Q, x) + R * float(u @ u)),
+        "final_state_norm": float(np.linalg.norm(trajectory.x_final)),
+        "fallbacks": int(np.count_nonzero(trajectory.fallback)),
+    }
+    if solves:
+        ms = 1e3 * trajectory.solve_time
+        metrics["solve_time_ms"] = {
+            "median": float(np.median(ms)),
+            "p99": float(np.percentile(ms, 99)),
+            "max": float(ms.max()),
+        }
+    return metrics

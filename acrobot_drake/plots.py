@@ -1,0 +1,78 @@
+"""Figures in the spirit of the paper's Figs. 2-5, plus the torque.
+
+Each figure plots one signal against time, one curve per controller, from the
+logged trajectories only.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only; no display is needed or assumed.
+import matplotlib.pyplot as plt  # noqa: E402
+
+from acrobot_drake.simulate import Trajectory  # noqa: E402
+from acrobot_drake.state import PUBLIC_STATE_NAMES, PUBLIC_STATE_UNITS  # noqa: E402
+
+_TITLES = {
+    "q1": "Angle of link 1 from upright, q1 (paper Fig. 2)",
+    "q1dot": "Angular velocity of link 1, q1dot (paper Fig. 3)",
+    "q2": "Elbow angle, q2 (paper Fig. 4)",
+    "q2dot": "Elbow angular velocity, q2dot (paper Fig. 5)",
+    "u": "Elbow torque u (held over each control period)",
+}
+_SYMBOLS = {"q1": "q1", "q1dot": "q̇1", "q2": "q2", "q2dot": "q̇2", "u": "u"}
+_STYLES = {
+    "lqr": {"color": "tab:blue", "linestyle": "-"},
+    "mpc": {"color": "tab:orange", "linestyle": "--"},
+    "mpc_paper": {"color": "tab:green", "linestyle": "-."},
+    "passive": {"color": "tab:gray", "linestyle": ":"},
+}
+
+#: The file names :func:`write_figures` produces.
+FIGURE_FILES: tuple[str, ...] = tuple(f"{name}.png" for name in (*PUBLIC_STATE_NAMES, "u"))
+
+
+def _figure(signal: str, unit: str, series, subtitle: str):
+    fig, ax = plt.subplots(figsize=(8, 4.2), dpi=110)
+    for label, t, y, drawstyle in series:
+        style = _STYLES.get(label, {})
+        ax.plot(t, y, label=label, drawstyle=drawstyle, linewidth=1.6, **style)
+    ax.axhline(0.0, color="black", linewidth=0.6)
+    ax.set_xlabel("time t (s)")
+    ax.set_ylabel(f"{_SYMBOLS[signal]} ({unit})")
+    ax.set_title(_TITLES[signal], fontsize=11)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best")
+    fig.text(0.01, 0.01, subtitle, ha="left", va="bottom", fontsize=7, color="0.35")
+    fig.tight_layout(rect=(0.0, 0.07 if subtitle else 0.0, 1.0, 1.0))
+    return fig
+
+
+def write_figures(trajectories: dict[str, Trajectory], folder: Path, *, subtitle: str = "") -> list[Path]:
+    """Writes q1.png, q1dot.png, q2.png, q2dot.png and u.png into ``folder``.
+
+    Args:
+        trajectories: controller name -> its logged run.
+        folder: an existing directory.
+        subtitle: a small line of context (scenario, weights) on every figure.
+
+    Returns:
+        The paths written.
+    """
+    paths = []
+    for i, (name, unit) in enumerate(zip(PUBLIC_STATE_NAMES, PUBLIC_STATE_UNITS)):
+        series = [(label, tr.t, tr.x[:, i], "default") for label, tr in trajectories.items()]
+        paths.append(_save(_figure(name, unit, series, subtitle), folder / f"{name}.png"))
+    # u_k is held on [t_k, t_k + dt): a step plot drawn from each sample forward.
+    series = [(label, tr.t, tr.u, "steps-post") for label, tr in trajectories.items()]
+    paths.append(_save(_figure("u", "N·m", series, subtitle), folder / "u.png"))
+    return paths
+
+
+def _save(fig, path: Path) -> Path:
+    fig.savefig(path)
+    plt.close(fig)
+    return path

@@ -1,0 +1,244 @@
+"""The typed scenario: everything one comparison run depends on.
+
+A :class:`Scenario` is loaded from YAML with Drake's ``yaml_load_typed`` (unknown
+keys are errors), overridden from the command line, checked by :func:`validate`,
+and written back next to the results as the scenario that was actually run.
+
+All quantities are SI; each field states its unit. State vectors are in the
+public order ``[q1, q1dot, q2, q2dot]`` (rad, rad/s, rad, rad/s).
+"""
+
+
+import dataclasses
+import math
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+
+#: Controllers that :mod:`acrobot_drake.controllers` can build, by name.
+CONTROLLER_NAMES: tuple[str, ...] = ("lqr", "mpc", "mpc_paper", "passive")
+#: Terminal costs the MathematicalProgram MPC accepts.
+TERMINAL_COSTS: tuple[str, ...] = ("dare", "none")
+#: Solvers the MathematicalProgram MPC can be pinned to.
+MPC_SOLVERS: tuple[str, ...] = ("clarabel", "osqp", "scs")
+
+
+class ScenarioError(ValueError):
+    """A scenario value is malformed or out of range; the message names it."""
+
+
+@dataclasses.dataclass
+class MpcConfig:
+    """The MathematicalProgram MPC (``mpc``): sparse (x, u) QP, built once.
+
+    Attributes:
+        horizon: prediction horizon N, in control steps (N * dt seconds).
+        terminal_cost: ``"dare"`` weights x_N by the discrete Riccati solution S
+            (then, with no active constraint, MPC equals the LQR exactly);
+            ``"none"`` leaves x_N unweighted beyond Q.
+        solver: the QP solver, pinned explicitly (never ``Solve()``'s choice).
+    """
+
+    horizon: int = 200
+    terminal_cost: str = "dare"
+    solver: str = "clarabel"
+
+
+@dataclasses.dataclass
+class PaperMpcConfig:
+    """The paper's own MPC (``mpc_paper``, PAPER.md section 3.2).
+
+    Condensed prediction ``Y = F x + G U`` with output matrix C = I, cost
+    ``Y^T Qbar Y + W U^T U`` with Qbar = blockdiag(Q, ..., Q) (the scenario's Q), no
+    terminal cost, minimised by Newton-Raphson from the previous U.
+
+    Attributes:
+        horizon: n = np = nc, in control steps.
+        W: input weight, in 1/(N*m)^2. The paper says "the same parameters" as
+            the LQR, but W = R = 1 makes this MPC unstable on the Spong
+            parameters (closed-loop spectral radius > 1); the default 0.01 is
+            the value chosen here (README, "Reproducing the paper").
+        newton_tolerance: stop when ||grad P||^2 < this (the paper's epsilon),
+            in the cost's units squared per (N*m)^2.
+        newton_max_iterations: the paper's iteration cap j.
+    """
+
+    horizon: int = 200
+    W: float = 0.01
+    newton_tolerance: float = 1e-12
+    newton_max_iterations: int = 10
+
+
+def _default_Q() -> list[list[float]]:
+    # Drake's acrobot LQR example weights diag(10, 10, 1, 1) in Drake's order
+    # [q1, q2, q1dot, q2dot], here in the public order.
+    return np.diag([10.0, 1.0, 10.0, 1.0]).tolist()
+
+
+@dataclasses.dataclass
+class Scenario:
+    """One comparison run. Defaults reproduce the paper's experiment (section 4).
+
+    Attributes:
+        name: a label written with the results.
+        x0: initial public state [q1, q1dot, q2, q2dot], in rad, rad/s, rad, rad/s.
+        dt: control period and zero-order-hold discretisation step, in s.
+        duration: simulated time, in s (rounded to a whole number of periods).
+        Q: (4, 4) state weight, public order, positive semi-definite; shared by
+            the LQR, both MPCs and the common cost metric. Units: 1/rad^2 etc.,
+            so that x^T Q x is dimensionless cost.
+        R: input weight of the LQR, ``mpc`` and the cost metric, in 1/(N*m)^2;
+            positive.
+        torque_limit: |u| <= torque_limit, in N*m; ``.inf`` for none. The LQR
+            and the paper's MPC clip to it (saturated control), ``mpc`` imposes
+            it as a constraint in its QP.
+        controllers: which controllers to run, from ``CONTROLLER_NAMES``.
+        integrator_accuracy: target accuracy of Drake's error-controlled
+            Runge-Kutta 3 integrator for the continuous plant (dimensionless).
+        mpc: settings of the MathematicalProgram MPC.
+        mpc_paper: settings of the paper's MPC.
+    """
+
+    name: str = "paper"
+    x0: list[float] = dataclasses.field(default_factory=lambda: [0.02, 0.0, 0.001, 0.01])
+    dt: float = 0.01
+    duration: float = 5.0
+    Q: list[list[float]] = dataclasses.field(default_factory=_default_Q)
+    R: float = 1.0
+    torque_limit: float = math.inf
+    controllers: list[str] = dataclasses.field(default_factory=lambda: ["lqr", "mpc", "mpc_paper"])
+    integrator_accuracy: float = 1e-8
+    mpc: MpcConfig = dataclasses.field(default_factory=MpcConfig)
+    mpc_paper: PaperMpcConfig = dataclasses.field(default_factory=PaperMpcConfig)
+
+    # Derived values are computed, never stored, so they cannot drift.
+    @property
+    def x0_array(self) -> np.ndarray:
+        """x0 as a float array of shape (4,)."""
+        return np.asarray(self.x0, dtype=float)
+
+    @property
+    def Q_array(self) -> np.ndarray:
+        """Q as a float array of shape (4, 4)."""
+        return np.asarray(self.Q, dtype=float)
+
+    @property
+    def num_steps(self) -> int:
+        """Number of control steps, round(duration / dt)."""
+        return int(round(self.duration / self.dt))
+
+
+def named_scenarios() -> dict[str, Path]:
+    """The scenarios shipped with the package, name -> YAML file."""
+    folder = resources.files("acrobot_drake") / "scenarios"
+    return {Path(str(p)).stem: Path(str(p)) for p in folder.iterdir() if str(p).endswith(".yaml")}
+
+
+def load_scenario(name_or_path: str | Path | None = None) -> Scenario:
+    """Loads a scenario from a shipped name or a YAML file; None gives the defaults.
+
+    Keys absent from the YAML keep their defaults; unknown keys are errors.
+
+    Raises:
+        ScenarioError: the file is missing or unreadable, or a key or value is
+            not of the schema.
+    """
+    if name_or_path is None:
+        return Scenario()
+    shipped = named_scenarios()
+    if str(name_or_path) in shipped:
+        path = shipped[str(name_or_path)]
+    else:
+        path = Path(name_or_path)
+        if not path.is_file():
+            raise ScenarioError(
+                f"scenario {str(name_or_path)!r} is neither a shipped scenario "
+                f"({', '.join(sorted(shipped))}) nor an existing YAML file"
+            )
+    try:
+        text = path.read_text()
+        return yaml_load_typed(schema=Scenario, data=text)
+    except Exception as e:  # Drake's loader raises RuntimeError/ValueError/yaml errors.
+        message = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise ScenarioError(f"scenario file {str(path)!r}: {message}") from None
+
+
+def dump_scenario(scenario: Scenario) -> str:
+    """The scenario as YAML text that :func:`load_scenario` reads back equal."""
+    return yaml_dump_typed(scenario)
+
+
+def _check_finite_positive(value: float, what: str, *, allow_inf: bool = False, allow_zero: bool = False) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ScenarioError(f"{what} must be a number, got {value!r}")
+    if math.isnan(value) or (math.isinf(value) and not allow_inf):
+        raise ScenarioError(f"{what} must be finite, got {value!r}")
+    if value < 0 or (value == 0 and not allow_zero):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise ScenarioError(f"{what} must be {bound}, got {value!r}")
+
+
+def validate(scenario: Scenario) -> Scenario:
+    """Checks every value a run depends on; returns the scenario unchanged.
+
+    Raises:
+        ScenarioError: naming the first bad value.
+    """
+    try:
+        x0 = np.asarray(scenario.x0, dtype=float)
+    except (TypeError, ValueError):
+        raise ScenarioError(f"x0 must be 4 numbers [q1, q1dot, q2, q2dot], got {scenario.x0!r}") from None
+    if x0.shape != (4,):
+        raise ScenarioError(f"x0 must have 4 entries [q1, q1dot, q2, q2dot], got {len(x0.ravel())}: {scenario.x0!r}")
+    if not np.all(np.isfinite(x0)):
+        raise ScenarioError(f"x0 must be finite, got {scenario.x0!r}")
+    _check_finite_positive(scenario.dt, "dt (s)")
+    _check_finite_positive(scenario.duration, "duration (s)")
+    if scenario.duration < scenario.dt:
+        raise ScenarioError(f"duration ({scenario.duration!r} s) must be at least one period dt ({scenario.dt!r} s)")
+    try:
+        Q = np.asarray(scenario.Q, dtype=float)
+    except (TypeError, ValueError):
+        raise ScenarioError(f"Q must be a 4x4 matrix of numbers, got {scenario.Q!r}") from None
+    if Q.shape != (4, 4):
+        raise ScenarioError(f"Q must be 4x4, got shape {Q.shape}: {scenario.Q!r}")
+    if not np.all(np.isfinite(Q)):
+        raise ScenarioError(f"Q must be finite, got {scenario.Q!r}")
+    if not np.allclose(Q, Q.T, rtol=0.0, atol=1e-12 * max(1.0, np.abs(Q).max())):
+        raise ScenarioError(f"Q must be symmetric, got {scenario.Q!r}")
+    min_eig = float(np.linalg.eigvalsh(Q).min())
+    if min_eig < -1e-12 * max(1.0, np.abs(Q).max()):
+        raise ScenarioError(f"Q must be positive semi-definite, its smallest eigenvalue is {min_eig:.6g}: {scenario.Q!r}")
+    if isinstance(scenario.R, bool) or not isinstance(scenario.R, (int, float)) or not math.isfinite(scenario.R):
+        raise ScenarioError(f"R must be a finite number, got {scenario.R!r}")
+    if scenario.R <= 0:
+        raise ScenarioError(f"R must be positive definite (R > 0), got {scenario.R!r}")
+    if isinstance(scenario.torque_limit, bool) or not isinstance(scenario.torque_limit, (int, float)):
+        raise ScenarioError(f"torque_limit (N*m) must be a number, got {scenario.torque_limit!r}")
+    if math.isnan(scenario.torque_limit) or scenario.torque_limit <= 0:
+        raise ScenarioError(f"torque_limit (N*m) must be > 0 (.inf for none), got {scenario.torque_limit!r}")
+    if not scenario.controllers:
+        raise ScenarioError("controllers must name at least one controller")
+    for name in scenario.controllers:
+        if name not in CONTROLLER_NAMES:
+            raise ScenarioError(f"unknown controller {name!r}; choose from {', '.join(CONTROLLER_NAMES)}")
+    if len(set(scenario.controllers)) != len(scenario.controllers):
+        raise ScenarioError(f"controllers are listed twice: {scenario.controllers!r}")
+    _check_finite_positive(scenario.integrator_accuracy, "integrator_accuracy")
+    for label, horizon in (("mpc.horizon", scenario.mpc.horizon), ("mpc_paper.horizon", scenario.mpc_paper.horizon)):
+        if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
+            raise ScenarioError(f"{label} must be an integer >= 1, got {horizon!r}")
+    if scenario.mpc.terminal_cost not in TERMINAL_COSTS:
+        raise ScenarioError(
+            f"mpc.terminal_cost must be one of {', '.join(TERMINAL_COSTS)}, got {scenario.mpc.terminal_cost!r}"
+        )
+    if scenario.mpc.solver not in MPC_SOLVERS:
+        raise ScenarioError(f"mpc.solver must be one of {', '.join(MPC_SOLVERS)}, got {scenario.mpc.solver!r}")
+    _check_finite_positive(scenario.mpc_paper.W, "mpc_paper.W")
+    _check_finite_positive(scenario.mpc_paper.newton_tolerance, "mpc_paper.newton_tolerance")
+    iters = scenario.mpc_paper.newton_max_iterations
+    if isinstance(iters, bool) or not isinstance(iters, int) or iters < 1:
+        raise ScenarioError(f"mpc_paper.newton_max_iterations must be an integer >= 1, got {iters!r}")
+    return scenario
