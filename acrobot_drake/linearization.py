@@ -52,6 +52,9 @@ def discretize(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.
         (Ad, Bd) with x[k+1] = Ad x[k] + Bd u[k], Ad = e^{A dt},
         Bd = int_0^dt e^{A tau} dtau B.
     """
+    if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
+        # Drake's DiscreteTimeApproximation accepts dt <= 0 without complaint.
+        raise ValueError(f"dt must be a finite period > 0 in s, got {dt!r}")
     n, m = B.shape
     continuous = LinearSystem(A=A, B=B, C=np.zeros((0, n)), D=np.zeros((0, m)))
     discrete = DiscreteTimeApproximation(continuous, dt)

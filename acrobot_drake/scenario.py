@@ -60,14 +60,16 @@ class PaperMpcConfig:
             the LQR, but W = R = 1 makes this MPC unstable on the Spong
             parameters (closed-loop spectral radius > 1); the default 0.01 is
             the value chosen here (README, "Reproducing the paper").
-        newton_tolerance: stop when ||grad P||^2 < this (the paper's epsilon),
-            in the cost's units squared per (N*m)^2.
+        newton_tolerance: stop when ||grad P||^2 < this (the paper's epsilon,
+            unstated there), in (cost per N*m)^2. One Newton step leaves
+            ||grad P||^2 at its rounding floor, ~1e-11 to 1e-9 here (cond(H) ~
+            4e11), so 1e-8 stops after one step; 1e-12 would run to the cap.
         newton_max_iterations: the paper's iteration cap j.
     """
 
     horizon: int = 200
     W: float = 0.01
-    newton_tolerance: float = 1e-12
+    newton_tolerance: float = 1e-8
     newton_max_iterations: int = 10
 
 

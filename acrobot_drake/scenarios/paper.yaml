@@ -26,5 +26,5 @@ mpc_paper:
   # W = R = 1 (the paper's "same parameters") is unstable on these parameters;
   # see README, "Reproducing the paper".
   W: 0.01
-  newton_tolerance: 1.0e-12
+  newton_tolerance: 1.0e-08
   newton_max_iterations: 10

@@ -1,0 +1,124 @@
+"""The command line: the files it writes, and its refusal of bad input."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from acrobot_drake.compare import main
+from acrobot_drake.logs import read_csv
+from acrobot_drake.scenario import Scenario, load_scenario
+
+
+@pytest.fixture(scope="module")
+def cli_run(tmp_path_factory):
+    """One real subprocess run, as a user would type it (short, for speed)."""
+    out = tmp_path_factory.mktemp("cli") / "results"
+    proc = subprocess.run(
+        [sys.executable, "-m", "acrobot_drake.compare", "--out", str(out), "--duration", "0.3", "--torque-limit", "4"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    return out, proc
+
+
+def test_cli_writes_exactly_the_documented_files(cli_run):
+    out, proc = cli_run
+    assert proc.returncode == 0, proc.stderr
+    expected = {
+        "lqr.csv",
+        "mpc.csv",
+        "mpc_paper.csv",
+        "metrics.json",
+        "scenario.yaml",
+        "q1.png",
+        "q1dot.png",
+        "q2.png",
+        "q2dot.png",
+        "u.png",
+    }
+    assert {p.name for p in out.iterdir()} == expected
+    for name in ("q1.png", "u.png"):
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_cli_logs_metrics_and_scenario_agree(cli_run):
+    out, proc = cli_run
+    with (out / "lqr.csv").open() as f:
+        assert f.readline().strip() == "t,q1,q1dot,q2,q2dot,u"
+    log = read_csv(out / "lqr.csv")
+    assert log["t"].size == 30
+    np.testing.assert_array_equal([log[k][0] for k in ("q1", "q1dot", "q2", "q2dot")], Scenario().x0)
+    assert np.abs(log["u"]).max() == 4.0  # the 4 N*m limit clipped the LQR's 5.5 N*m
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert set(metrics) == {"lqr", "mpc", "mpc_paper"}
+    for name, m in metrics.items():
+        assert set(m["settling_time_s"]) == set(m["peak_abs"]) == {"q1", "q1dot", "q2", "q2dot"}
+        assert m["peak_abs"]["q1"] == pytest.approx(np.abs(read_csv(out / f"{name}.csv")["q1"]).max(), rel=1e-15)
+        assert m["max_abs_u"] <= 4.0
+    assert "solve_time_ms" in metrics["mpc"] and "solve_time_ms" not in metrics["lqr"]
+    ran = load_scenario(out / "scenario.yaml")
+    assert ran.duration == 0.3 and ran.torque_limit == 4.0 and ran.controllers == ["lqr", "mpc", "mpc_paper"]
+    assert "mpc_paper" in proc.stdout and "paper MPC" in proc.stdout
+
+
+def _bad_scenario(tmp_path, text):
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    return ["--scenario", str(path)]
+
+
+BAD_INPUTS = {
+    "x0 too short": (["--x0", "0.1", "0", "0"], "--x0"),
+    "x0 NaN": (["--x0", "nan", "0", "0", "0"], "nan"),
+    "dt zero": (["--dt", "0"], "dt"),
+    "dt negative": (["--dt", "-0.01"], "dt"),
+    "horizon zero": (["--horizon", "0"], "horizon"),
+    "negative torque limit": (["--torque-limit", "-2"], "torque_limit"),
+    "unknown controller": (["--controllers", "lqr,pid"], "pid"),
+    "Q not PSD": (lambda tmp: _bad_scenario(tmp, "Q: [[1,0,0,0],[0,-1,0,0],[0,0,1,0],[0,0,0,1]]\n"), "semi-definite"),
+    "R not PD": (lambda tmp: _bad_scenario(tmp, "R: 0.0\n"), "R must be positive definite"),
+    "unknown scenario key": (lambda tmp: _bad_scenario(tmp, "torque_limt: 3\n"), "torque_limt"),
+    "missing scenario file": (["--scenario", "no_such_file.yaml"], "no_such_file.yaml"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_INPUTS))
+def test_bad_input_exits_2_with_one_line_and_writes_nothing(case, tmp_path, capsys):
+    args, fragment = BAD_INPUTS[case]
+    if callable(args):
+        args = args(tmp_path)
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as exc:
+        sys.exit(main(["--out", str(out), *args]))
+    assert exc.value.code == 2
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1, captured.err
+    assert fragment in lines[0]
+    assert "Traceback" not in captured.err
+    assert not out.exists()
+
+
+def test_bad_input_exit_status_from_a_real_process(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "acrobot_drake.compare", "--out", str(tmp_path / "o"), "--dt", "-1"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 2
+    assert proc.stderr.strip().count("\n") == 0 and "dt" in proc.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_help_explains_the_controllers_and_files(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--help"])
+    assert exc.value.code == 0
+    text = capsys.readouterr().out
+    for word in ("lqr", "mpc_paper", "--torque-limit", "metrics.json", "rad/s"):
+        assert word in text
