@@ -351,7 +351,18 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
     if args.horizon is not None:
         overrides["mpc"] = dataclasses.replace(scenario.mpc, horizon=args.horizon)
         overrides["mpc_paper"] = dataclasses.replace(scenario.mpc_paper, horizon=args.horizon)
+    changed = [f for f in ("x0", "duration", "dt", "torque_limit", "horizon") if getattr(args, f) is not None]
+    if changed:
+        # Say in the name itself that this is not the file's scenario as shipped.
+        shown = ", ".join(f"{f}={_override_text(getattr(args, f))}" for f in changed)
+        overrides["name"] = f"{scenario.name} ({shown})"
     return validate(dataclasses.replace(scenario, **overrides))
+
+
+def _override_text(value) -> str:
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(f"{v:g}" for v in value) + "]"
+    return f"{value:g}"
 
 
 def main(argv: list[str] | None = None) -> int:

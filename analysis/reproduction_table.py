@@ -1,0 +1,60 @@
+"""Markdown table of a compare run next to the paper's numbers, from its files.
+
+Usage: python analysis/reproduction_table.py [RESULTS_DIR]   (default results/compare)
+
+Reads only RESULTS_DIR/metrics.json and RESULTS_DIR/scenario.yaml, as written by
+``python -m acrobot_drake.compare``; re-simulates nothing. The README's
+reproduction table is this script's output for the default run.
+"""
+
+import json
+import sys
+from pathlib import Path
+
+from acrobot_drake.paper import REPORTED
+from acrobot_drake.scenario import load_scenario
+
+
+def _cell(value) -> str:
+    if value is None:
+        return "not settled"
+    return f"{value:.3g}" if isinstance(value, float) else str(value)
+
+
+def table(results: Path) -> str:
+    metrics = json.loads((results / "metrics.json").read_text())
+    scenario = load_scenario(results / "scenario.yaml")
+    names = list(metrics)
+    lines = [
+        f"Scenario `{scenario.name}`, {scenario.duration:g} s, dt = {scenario.dt:g} s, "
+        f"horizon {scenario.mpc.horizon}, mpc_paper W = {scenario.mpc_paper.W:g}.",
+        "",
+        "| quantity | paper MPC | paper LQR | " + " | ".join(f"`{n}`" for n in names) + " |",
+        "|---|---|---|" + "---|" * len(names),
+    ]
+    for q in REPORTED:
+        cells = [_cell(metrics[n][q.metric][q.state]) for n in names]
+        lines.append(f"| {q.label} ({q.unit}) | {_cell(q.mpc)} | {_cell(q.lqr)} | " + " | ".join(cells) + " |")
+    extra = [
+        ("max abs u (N·m)", lambda m: m["max_abs_u"]),
+        ("cost Σ xᵀQx + R u²", lambda m: m["cost"]),
+        ("‖x(5 s)‖", lambda m: m["final_state_norm"]),
+        ("fallbacks", lambda m: m["fallbacks"]),
+    ]
+    for label, get in extra:
+        lines.append(f"| {label} | – | – | " + " | ".join(_cell(get(metrics[n])) for n in names) + " |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str]) -> int:
+    results = Path(argv[0]) if argv else Path("results/compare")
+    if not (results / "metrics.json").is_file():
+        print(f"reproduction_table: no metrics.json in {str(results)!r}; run python -m acrobot_drake.compare first",
+              file=sys.stderr)
+        return 2
+    print(table(results))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
