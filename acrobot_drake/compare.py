@@ -38,7 +38,6 @@ from acrobot_drake.scenario import (
     ScenarioError,
     dump_scenario,
     load_scenario,
-    named_scenarios,
     validate,
 )
 from acrobot_drake.simulate import Trajectory, print_progress, simulate
@@ -248,7 +247,9 @@ def format_report(comparison: Comparison) -> str:
                 "-",
                 "-",
                 *[
-                    _fmt(comparison.metrics[n]["solve_time_ms"][stat]) if "solve_time_ms" in comparison.metrics[n] else "-"
+                    _fmt(comparison.metrics[n]["solve_time_ms"][stat])
+                    if "solve_time_ms" in comparison.metrics[n]
+                    else "-"
                     for n in names
                 ],
             ]
@@ -299,7 +300,9 @@ def build_parser() -> argparse.ArgumentParser:
             "Exit status 2 for bad input (nothing written), 1 if a run fails."
         ),
     )
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR", help=f"output folder (default {DEFAULT_OUT})")
+    parser.add_argument(
+        "--out", type=Path, default=DEFAULT_OUT, metavar="DIR", help=f"output folder (default {DEFAULT_OUT})"
+    )
     parser.add_argument(
         "--scenario",
         metavar="FILE",
@@ -313,8 +316,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="initial state, rad and rad/s (default 0.02 0 0.001 0.01)",
     )
     parser.add_argument("--duration", type=float, metavar="S", help="simulated time, s (default 5)")
-    parser.add_argument("--dt", type=float, metavar="S", help="control period and discretisation step, s (default 0.01)")
-    parser.add_argument("--horizon", type=int, metavar="N", help="MPC horizon in steps, for mpc and mpc_paper (default 200)")
+    parser.add_argument(
+        "--dt", type=float, metavar="S", help="control period and discretisation step, s (default 0.01)"
+    )
+    parser.add_argument(
+        "--horizon", type=int, metavar="N", help="MPC horizon in steps, for mpc and mpc_paper (default 200)"
+    )
     parser.add_argument(
         "--torque-limit", type=float, metavar="NM", help="|u| limit in N*m, 'inf' for none (default none)"
     )

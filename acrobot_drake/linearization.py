@@ -10,7 +10,7 @@ import dataclasses
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import DiscreteTimeApproximation
-from pydrake.systems.primitives import LinearSystem, Linearize
+from pydrake.systems.primitives import Linearize, LinearSystem
 
 from acrobot_drake.plant import make_plant, set_public_state
 from acrobot_drake.state import linear_model_to_public

@@ -63,7 +63,7 @@ def write_figures(trajectories: dict[str, Trajectory], folder: Path, *, subtitle
         The paths written.
     """
     paths = []
-    for i, (name, unit) in enumerate(zip(PUBLIC_STATE_NAMES, PUBLIC_STATE_UNITS)):
+    for i, (name, unit) in enumerate(zip(PUBLIC_STATE_NAMES, PUBLIC_STATE_UNITS, strict=True)):
         series = [(label, tr.t, tr.x[:, i], "default") for label, tr in trajectories.items()]
         paths.append(_save(_figure(name, unit, series, subtitle), folder / f"{name}.png"))
     # u_k is held on [t_k, t_k + dt): a step plot drawn from each sample forward.

@@ -8,7 +8,6 @@ All quantities are SI; each field states its unit. State vectors are in the
 public order ``[q1, q1dot, q2, q2dot]`` (rad, rad/s, rad, rad/s).
 """
 
-
 import dataclasses
 import math
 from importlib import resources
@@ -212,7 +211,9 @@ def validate(scenario: Scenario) -> Scenario:
         raise ScenarioError(f"Q must be symmetric, got {scenario.Q!r}")
     min_eig = float(np.linalg.eigvalsh(Q).min())
     if min_eig < -1e-12 * max(1.0, np.abs(Q).max()):
-        raise ScenarioError(f"Q must be positive semi-definite, its smallest eigenvalue is {min_eig:.6g}: {scenario.Q!r}")
+        raise ScenarioError(
+            f"Q must be positive semi-definite, its smallest eigenvalue is {min_eig:.6g}: {scenario.Q!r}"
+        )
     if isinstance(scenario.R, bool) or not isinstance(scenario.R, (int, float)) or not math.isfinite(scenario.R):
         raise ScenarioError(f"R must be a finite number, got {scenario.R!r}")
     if scenario.R <= 0:

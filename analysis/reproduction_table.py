@@ -49,8 +49,10 @@ def table(results: Path) -> str:
 def main(argv: list[str]) -> int:
     results = Path(argv[0]) if argv else Path("results/compare")
     if not (results / "metrics.json").is_file():
-        print(f"reproduction_table: no metrics.json in {str(results)!r}; run python -m acrobot_drake.compare first",
-              file=sys.stderr)
+        print(
+            f"reproduction_table: no metrics.json in {str(results)!r}; run python -m acrobot_drake.compare first",
+            file=sys.stderr,
+        )
         return 2
     print(table(results))
     return 0

@@ -74,7 +74,9 @@ class PaperModel:
 
     def M(self, q2):
         c = np.cos(q2)
-        return np.array([[self.a1 + self.a2 + 2 * self.a3 * c, self.a2 + self.a3 * c], [self.a2 + self.a3 * c, self.a2]])
+        return np.array(
+            [[self.a1 + self.a2 + 2 * self.a3 * c, self.a2 + self.a3 * c], [self.a2 + self.a3 * c, self.a2]]
+        )
 
     def C(self, q, qd):
         s = np.sin(q[1])
@@ -93,7 +95,9 @@ class PaperModel:
         x = np.asarray(x)
         q1, w1, q2, w2 = x[..., 0], x[..., 1], x[..., 2], x[..., 3]
         c = np.cos(q2)
-        kinetic = 0.5 * ((self.a1 + self.a2 + 2 * self.a3 * c) * w1**2 + 2 * (self.a2 + self.a3 * c) * w1 * w2 + self.a2 * w2**2)
+        kinetic = 0.5 * (
+            (self.a1 + self.a2 + 2 * self.a3 * c) * w1**2 + 2 * (self.a2 + self.a3 * c) * w1 * w2 + self.a2 * w2**2
+        )
         return kinetic + self.a4 * np.cos(q1) + self.a5 * np.cos(q1 + q2)
 
 

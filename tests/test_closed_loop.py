@@ -50,7 +50,7 @@ def test_torque_is_held_constant_over_each_period(scenario, design):
     times, values = log.sample_times(), log.data()[0]
     # A publish at t sees the value held since the last update strictly before t
     # (the update at t itself runs after the publish).
-    for t, v in zip(times, values):
+    for t, v in zip(times, values, strict=True):
         k = int(np.ceil(t / sc.dt - 1e-9)) - 1
         if k < 0:
             continue

@@ -88,7 +88,7 @@ def test_centres_of_mass_follow_the_papers_kinematics(plant, urdf_parameters):
 def test_state_order_matches_plant_state_names(plant):
     names = plant.GetStateNames()
     assert len(names) == 4
-    for name, suffix in zip(names, DRAKE_STATE_SUFFIXES):
+    for name, suffix in zip(names, DRAKE_STATE_SUFFIXES, strict=True):
         assert name.endswith(suffix), (names, DRAKE_STATE_SUFFIXES)
     # Set positions and velocities through Drake's own accessors (not the
     # package's conversion) and read the public state back.
