@@ -31,7 +31,7 @@ from acrobot_drake.lqr import Design, design_for
 from acrobot_drake.metrics import compute_metrics
 from acrobot_drake.paper import REPORTED
 from acrobot_drake.paper_mpc import PaperMpc
-from acrobot_drake.plots import write_figures
+from acrobot_drake.plots import FIGURE_FILES, write_figures
 from acrobot_drake.scenario import (
     CONTROLLER_NAMES,
     Scenario,
@@ -71,11 +71,8 @@ def prepare(scenario: Scenario) -> tuple[Design, dict[str, DiscreteController]]:
     validate(scenario)
     try:
         design = design_for(scenario)
-    except RuntimeError as e:
-        raise ScenarioError(
-            f"no stabilising discrete Riccati solution for Q = {scenario.Q!r}, R = {scenario.R!r} "
-            f"({str(e).splitlines()[0]})"
-        ) from None
+    except ValueError as e:
+        raise ScenarioError(f"no LQR for Q = {scenario.Q!r}, R = {scenario.R!r}: {e}") from None
     controllers = {}
     for name in scenario.controllers:
         try:
@@ -121,8 +118,6 @@ def run_comparison(
 
 def result_files(scenario: Scenario, *, plots: bool) -> list[str]:
     """The file names :func:`write_results` writes, in order."""
-    from acrobot_drake.plots import FIGURE_FILES
-
     names = [f"{name}.csv" for name in scenario.controllers] + ["metrics.json", "scenario.yaml"]
     return names + (list(FIGURE_FILES) if plots else [])
 

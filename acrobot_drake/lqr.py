@@ -26,9 +26,34 @@ def design_lqr(*, Ad: np.ndarray, Bd: np.ndarray, Q: np.ndarray, R: np.ndarray) 
     Returns:
         (K, S): gain (m, n) with u = -K x, and the Riccati solution S (n, n);
         the optimal cost from x0 is x0^T S x0.
+
+    Raises:
+        ValueError: (Ad, Bd) not stabilisable or (Ad, Q) not detectable (PBH
+            tests on the modes with |lambda| >= 1), which Drake's solver
+            requires. Checked here because Drake's own check ends the
+            interpreter (SystemExit) instead of raising an error.
     """
+    _check_riccati_conditions(Ad=Ad, Bd=Bd, Q=Q)
     K, S = DiscreteTimeLinearQuadraticRegulator(Ad, Bd, Q, R)
     return np.asarray(K), np.asarray(S)
+
+
+def _check_riccati_conditions(*, Ad: np.ndarray, Bd: np.ndarray, Q: np.ndarray) -> None:
+    """PBH tests on every mode with |lambda| >= 1: Q must see it (detectability)
+    and Bd must reach it (stabilisability)."""
+    scale_q = max(float(np.abs(Q).max()), 1e-300)
+    scale_b = max(float(np.abs(Bd).max()), 1e-300)
+    eigenvalues, right = np.linalg.eig(Ad)
+    for lam, v in zip(eigenvalues, right.T, strict=True):
+        if abs(lam) >= 1.0 - 1e-12 and np.linalg.norm(Q @ v) <= 1e-9 * scale_q * np.linalg.norm(v):
+            raise ValueError(
+                f"Q does not weight the mode with eigenvalue {lam:.6g} (|lambda| >= 1) of Ad, so (Ad, Q) is "
+                "not detectable, which Drake's DiscreteTimeLinearQuadraticRegulator requires; weight the angles in Q"
+            )
+    eigenvalues, left = np.linalg.eig(Ad.T)
+    for lam, w in zip(eigenvalues, left.T, strict=True):
+        if abs(lam) >= 1.0 - 1e-12 and np.linalg.norm(w.conj() @ Bd) <= 1e-9 * scale_b * np.linalg.norm(w):
+            raise ValueError(f"the input cannot reach the mode with eigenvalue {lam:.6g} of Ad: not stabilisable")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -45,5 +45,6 @@ REPORTED: tuple[ReportedQuantity, ...] = (
     ReportedQuantity("q2dot max amplitude", "peak_abs", "q2dot", "rad/s", 4.5, 4.0),
 )
 
-#: The paper's experiment (section 4): x0 in public order, dt in s, horizon in steps.
-EXPERIMENT = {"x0": (0.02, 0.0, 0.001, 0.01), "dt": 0.01, "horizon": 200}
+#: The paper's experiment (section 4): x0 in public order, dt and duration in s
+#: (its figures span 5 s), horizon in steps.
+EXPERIMENT = {"x0": (0.02, 0.0, 0.001, 0.01), "dt": 0.01, "horizon": 200, "duration": 5.0}

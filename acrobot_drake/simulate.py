@@ -111,11 +111,6 @@ class Trajectory:
     fallback: np.ndarray
     x_final: np.ndarray
 
-    @property
-    def end_time(self) -> float:
-        """The simulated time covered, s."""
-        return float(self.t[-1] + (self.t[1] - self.t[0])) if len(self.t) > 1 else 0.0
-
 
 def read_trajectory(loop: ClosedLoop, diagram_context, *, num_steps: int) -> Trajectory:
     """Reads the loggers of a finished run back into a :class:`Trajectory`.

@@ -80,6 +80,10 @@ BAD_INPUTS = {
     "negative torque limit": (["--torque-limit", "-2"], "torque_limit"),
     "unknown controller": (["--controllers", "lqr,pid"], "pid"),
     "Q not PSD": (lambda tmp: _bad_scenario(tmp, "Q: [[1,0,0,0],[0,-1,0,0],[0,0,1,0],[0,0,0,1]]\n"), "semi-definite"),
+    "Q blind to the unstable modes": (
+        lambda tmp: _bad_scenario(tmp, "Q: [[0,0,0,0],[0,0,0,0],[0,0,0,0],[0,0,0,0]]\n"),
+        "not detectable",
+    ),
     "R not PD": (lambda tmp: _bad_scenario(tmp, "R: 0.0\n"), "R must be positive definite"),
     "unknown scenario key": (lambda tmp: _bad_scenario(tmp, "torque_limt: 3\n"), "torque_limt"),
     "missing scenario file": (["--scenario", "no_such_file.yaml"], "no_such_file.yaml"),

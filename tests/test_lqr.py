@@ -1,6 +1,7 @@
 """The DLQR: Riccati equation, stability, and realised cost = x0^T S x0."""
 
 import numpy as np
+import pytest
 import scipy.linalg
 
 from acrobot_drake.lqr import design_lqr
@@ -53,3 +54,14 @@ def test_lqr_of_a_scalar_system_has_the_closed_form_gain():
     s = (-c1 + np.sqrt(c1 * c1 + 4 * b * b * q * r)) / (2 * b * b)
     assert abs(S[0, 0] - s) < 1e-12 * s
     assert abs(K[0, 0] - a * b * s / (r + b * b * s)) < 1e-12
+
+
+def test_design_refuses_a_Q_that_cannot_see_the_unstable_modes(design):
+    # Q = 0 is positive semi-definite but sees none of the falling modes
+    # (eigenvalues e^{6.1 dt}, e^{2.24 dt} > 1): a clear ValueError, not
+    # Drake's interpreter exit. A Q weighting only velocities does see them
+    # (their eigenvectors move), so it is accepted.
+    with pytest.raises(ValueError, match="not detectable"):
+        design_lqr(Ad=design.model.Ad, Bd=design.model.Bd, Q=np.zeros((4, 4)), R=design.R)
+    K, _ = design_lqr(Ad=design.model.Ad, Bd=design.model.Bd, Q=np.diag([0.0, 1.0, 0.0, 1.0]), R=design.R)
+    assert np.abs(np.linalg.eigvals(design.model.Ad - design.model.Bd @ K)).max() < 1.0

@@ -7,12 +7,21 @@ import numpy as np
 import pytest
 
 from acrobot_drake.metrics import compute_metrics, settling_time
+from acrobot_drake.paper import EXPERIMENT
 from acrobot_drake.scenario import Scenario, ScenarioError, dump_scenario, load_scenario, validate
 from acrobot_drake.simulate import Trajectory
 
 
 def test_shipped_paper_scenario_equals_the_defaults():
     assert load_scenario("paper") == Scenario()
+
+
+def test_default_scenario_is_the_papers_experiment():
+    sc = Scenario()
+    assert tuple(sc.x0) == EXPERIMENT["x0"]
+    assert sc.dt == EXPERIMENT["dt"] and sc.duration == EXPERIMENT["duration"]
+    assert sc.mpc.horizon == sc.mpc_paper.horizon == EXPERIMENT["horizon"]
+    assert sc.controllers == ["lqr", "mpc", "mpc_paper"]
 
 
 def test_dump_then_load_round_trips(tmp_path):
