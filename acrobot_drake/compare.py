@@ -30,7 +30,7 @@ from acrobot_drake.logs import write_csv
 from acrobot_drake.lqr import Design, design_for
 from acrobot_drake.metrics import compute_metrics
 from acrobot_drake.paper import REPORTED
-from acrobot_drake.paper_mpc import PaperMpc
+from acrobot_drake.paper_mpc import unconstrained_gain
 from acrobot_drake.plots import FIGURE_FILES, write_figures
 from acrobot_drake.scenario import (
     CONTROLLER_NAMES,
@@ -166,17 +166,12 @@ def _subtitle(comparison: Comparison) -> str:
     )
 
 
-def _fmt(value, unit: str = "") -> str:
+def _fmt(value) -> str:
     if value is None:
         return "not settled"
     if isinstance(value, float):
         return f"{value:.3g}"
     return str(value)
-
-
-def spectral_radius(design: Design, K: np.ndarray) -> float:
-    """max |eig(Ad - Bd K)| of a linear gain on the discrete model."""
-    return float(np.abs(np.linalg.eigvals(design.model.Ad - design.model.Bd @ K)).max())
 
 
 def format_report(comparison: Comparison) -> str:
@@ -196,7 +191,7 @@ def format_report(comparison: Comparison) -> str:
     )
     lines.append(
         f"  lqr: u = -K x, K = {np.array2string(design.K[0], precision=2, separator=', ')}, "
-        f"closed-loop spectral radius {spectral_radius(design, design.K):.4f}."
+        f"closed-loop spectral radius {design.spectral_radius(design.K):.4f}."
     )
     lines.append(
         f"  mpc: horizon {sc.mpc.horizon}, terminal cost {sc.mpc.terminal_cost}, solver {sc.mpc.solver}, "
@@ -204,23 +199,13 @@ def format_report(comparison: Comparison) -> str:
     )
     if "mpc_paper" in names:
         cfg = sc.mpc_paper
-        paper_gain = PaperMpc(
-            design=design, horizon=cfg.horizon, W=cfg.W, newton_tolerance=1.0, newton_max_iterations=1
-        ).linear_gain()
-        line = (
-            f"  mpc_paper: horizon {cfg.horizon}, C = I, no terminal cost, W = {cfg.W:g}: "
-            f"spectral radius {spectral_radius(design, paper_gain):.4f}."
-        )
+        rho = design.spectral_radius(unconstrained_gain(design, horizon=cfg.horizon, W=cfg.W))
+        line = f"  mpc_paper: horizon {cfg.horizon}, C = I, no terminal cost, W = {cfg.W:g}: spectral radius {rho:.4f}."
         if cfg.W != sc.R:
             try:
-                same_gain = PaperMpc(
-                    design=design, horizon=cfg.horizon, W=float(sc.R), newton_tolerance=1.0, newton_max_iterations=1
-                ).linear_gain()
-                line += (
-                    f" With W = R = {sc.R:g} (the paper's 'same parameters') it would be "
-                    f"{spectral_radius(design, same_gain):.4f}"
-                )
-                line += " (unstable)." if spectral_radius(design, same_gain) >= 1.0 else "."
+                rho_same = design.spectral_radius(unconstrained_gain(design, horizon=cfg.horizon, W=float(sc.R)))
+                line += f" With W = R = {sc.R:g} (the paper's 'same parameters') it would be {rho_same:.4f}"
+                line += " (unstable)." if rho_same >= 1.0 else "."
             except ValueError:
                 pass
         lines.append(line)

@@ -74,6 +74,10 @@ class Design:
     S: np.ndarray
     torque_limit: float
 
+    def spectral_radius(self, K: np.ndarray) -> float:
+        """max |eig(Ad - Bd K)| of a linear gain K (1, 4) on the discrete model."""
+        return float(np.abs(np.linalg.eigvals(self.model.Ad - self.model.Bd @ K)).max())
+
     def saturated_lqr(self, x: np.ndarray) -> float:
         """u = clip(-K x, -torque_limit, torque_limit), in N*m."""
         u = -float(self.K[0] @ x)

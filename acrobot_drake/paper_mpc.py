@@ -127,6 +127,15 @@ class PaperMpc:
         return U
 
 
+def unconstrained_gain(design: Design, *, horizon: int, W: float) -> np.ndarray:
+    """The paper MPC's fixed gain K_mpc (1, 4), u_0 = -K_mpc x, for weight W.
+
+    Raises:
+        ValueError: H is not numerically positive definite at this horizon.
+    """
+    return PaperMpc(design=design, horizon=horizon, W=W, newton_tolerance=1.0, newton_max_iterations=1).linear_gain()
+
+
 class PaperMpcController(DiscreteController):
     """The paper's MPC as a controller; the previous U is discrete state.
 

@@ -15,29 +15,21 @@ import sys
 import numpy as np
 
 from acrobot_drake.lqr import design_for
-from acrobot_drake.paper_mpc import PaperMpc
+from acrobot_drake.paper_mpc import PaperMpc, unconstrained_gain
 from acrobot_drake.scenario import ScenarioError, load_scenario, validate
 
 #: Input weights swept, 1/(N*m)^2.
 WEIGHTS = (1.0, 0.3, 0.1, 0.03, 0.01, 0.003, 0.001)
 
 
-def _radius(design, gain) -> float:
-    return float(np.abs(np.linalg.eigvals(design.model.Ad - design.model.Bd @ gain)).max())
-
-
 def _paper_mpc(design, horizon: int, W: float) -> PaperMpc:
     return PaperMpc(design=design, horizon=horizon, W=W, newton_tolerance=1.0, newton_max_iterations=1)
-
-
-def _paper_gain(design, horizon: int, W: float) -> np.ndarray:
-    return _paper_mpc(design, horizon, W).linear_gain()
 
 
 def critical_weight(design, horizon: int, low: float = 1e-4, high: float = 10.0) -> float | None:
     """The W (to 1%) where the paper MPC's spectral radius crosses 1, by bisection
     in log W; None if it does not cross in [low, high]."""
-    stable = lambda W: _radius(design, _paper_gain(design, horizon, W)) < 1.0  # noqa: E731
+    stable = lambda W: design.spectral_radius(unconstrained_gain(design, horizon=horizon, W=W)) < 1.0  # noqa: E731
     try:
         if stable(high) or not stable(low):
             return None
@@ -62,7 +54,7 @@ def report(scenario, horizon: int) -> str:
     ]
 
     def row(label, W, gain, cond):
-        rho = _radius(design, gain)
+        rho = design.spectral_radius(gain)
         tau = -dt / math.log(rho) if rho < 1.0 else math.inf
         tau_text = f"{tau:.2f}" if math.isfinite(tau) else "unstable"
         return f"| {label} | {W} | {cond} | {rho:.4f} | {tau_text} | {-(gain @ x0)[0]:.2f} |"

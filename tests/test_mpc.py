@@ -184,6 +184,7 @@ def test_paper_mpc_with_W_equal_R_is_unstable_and_W_0_01_is_stable(design):
     # paper's MPC with W = R = 1 has closed-loop spectral radius > 1.
     def rho(W):
         gain = PaperMpc(design=design, horizon=200, W=W, newton_tolerance=1e-8, newton_max_iterations=10).linear_gain()
+        # independent of Design.spectral_radius on purpose
         return np.abs(np.linalg.eigvals(design.model.Ad - design.model.Bd @ gain)).max()
 
     assert rho(1.0) > 1.0
