@@ -9,12 +9,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import matplotlib
+import numpy as np
 
 matplotlib.use("Agg")  # files only; no display is needed or assumed.
 import matplotlib.pyplot as plt  # noqa: E402
 
 from acrobot_drake.simulate import Trajectory  # noqa: E402
-from acrobot_drake.state import PUBLIC_STATE_NAMES, PUBLIC_STATE_UNITS  # noqa: E402
+from acrobot_drake.state import ANGLE_INDICES, PUBLIC_STATE_NAMES, PUBLIC_STATE_UNITS  # noqa: E402
 
 _TITLES = {
     "q1": "Angle of link 1 from upright, q1 (paper Fig. 2)",
@@ -64,12 +65,25 @@ def write_figures(trajectories: dict[str, Trajectory], folder: Path, *, subtitle
     """
     paths = []
     for i, (name, unit) in enumerate(zip(PUBLIC_STATE_NAMES, PUBLIC_STATE_UNITS, strict=True)):
-        series = [(label, tr.t, tr.x[:, i], "default") for label, tr in trajectories.items()]
+        series = []
+        for label, tr in trajectories.items():
+            t, y = _break_wraps(tr.t, tr.x[:, i]) if i in ANGLE_INDICES else (tr.t, tr.x[:, i])
+            series.append((label, t, y, "default"))
         paths.append(_save(_figure(name, unit, series, subtitle), folder / f"{name}.png"))
     # u_k is held on [t_k, t_k + dt): a step plot drawn from each sample forward.
     series = [(label, tr.t, tr.u, "steps-post") for label, tr in trajectories.items()]
     paths.append(_save(_figure("u", "N·m", series, subtitle), folder / "u.png"))
     return paths
+
+
+def _break_wraps(t, angle):
+    """(t, angle) with a gap (NaN) inserted at every jump of more than pi, so a
+    wrap from +pi to -pi is not drawn as a vertical line."""
+    jumps = np.nonzero(np.abs(np.diff(angle)) > np.pi)[0]
+    if not jumps.size:
+        return t, angle
+    t_gap = 0.5 * (t[jumps] + t[jumps + 1])
+    return np.insert(t, jumps + 1, t_gap), np.insert(np.asarray(angle, dtype=float), jumps + 1, np.nan)
 
 
 def _save(fig, path: Path) -> Path:

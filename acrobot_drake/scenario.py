@@ -60,9 +60,9 @@ class PaperMpcConfig:
             parameters (closed-loop spectral radius > 1); the default 0.01 is
             the value chosen here (README, "Reproducing the paper").
         newton_tolerance: stop when ||grad P||^2 < this (the paper's epsilon,
-            unstated there), in (cost per N*m)^2. One Newton step leaves
-            ||grad P||^2 at its rounding floor, ~1e-11 to 1e-9 here (cond(H) ~
-            4e11), so 1e-8 stops after one step; 1e-12 would run to the cap.
+            unstated there), in (cost per N*m)^2. P is quadratic, so one
+            Newton step leaves only rounding in grad P (cond(H) ~ 4e11 here);
+            1e-8 stops after that step, a much smaller value runs to the cap.
         newton_max_iterations: the paper's iteration cap j.
     """
 

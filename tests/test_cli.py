@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -126,3 +127,22 @@ def test_help_explains_the_controllers_and_files(capsys):
     text = capsys.readouterr().out
     for word in ("lqr", "mpc_paper", "--torque-limit", "metrics.json", "rad/s"):
         assert word in text
+
+
+def test_analysis_scripts_read_the_results_folder(cli_run):
+    # analysis/ reads a results folder only. Facts of the 0.3 s, 4 N*m run: the
+    # LQR asks 5.5 N*m at t = 0, so it starts at the +4 N*m limit; the reproduction
+    # table quotes the paper's q1 settling times (1 s MPC, 3 s LQR).
+    out, _ = cli_run
+    root = Path(__file__).resolve().parents[1] / "analysis"
+    inspect = subprocess.run(
+        [sys.executable, str(root / "inspect_logs.py"), str(out)], capture_output=True, text=True, timeout=300
+    )
+    assert inspect.returncode == 0, inspect.stderr
+    lqr_block = inspect.stdout.split("lqr:")[1]
+    assert "at u = +4 N*m: [0.00," in lqr_block
+    table = subprocess.run(
+        [sys.executable, str(root / "reproduction_table.py"), str(out)], capture_output=True, text=True, timeout=300
+    )
+    assert table.returncode == 0, table.stderr
+    assert "| q1 settling time (s) | 1 | 3 |" in table.stdout
