@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from _results import run_on_folder
 
 from acrobot_drake.logs import read_csv
 from acrobot_drake.scenario import load_scenario
@@ -59,15 +60,7 @@ def report(results: Path) -> str:
 
 
 def main(argv: list[str]) -> int:
-    results = Path(argv[0]) if argv else Path("results/compare")
-    if not (results / "scenario.yaml").is_file():
-        print(
-            f"inspect_logs: no scenario.yaml in {str(results)!r}; run python -m acrobot_drake.compare first",
-            file=sys.stderr,
-        )
-        return 2
-    print(report(results))
-    return 0
+    return run_on_folder(argv, needs="scenario.yaml", prog="inspect_logs", report=report)
 
 
 if __name__ == "__main__":

@@ -11,6 +11,8 @@ import json
 import sys
 from pathlib import Path
 
+from _results import run_on_folder
+
 from acrobot_drake.paper import REPORTED
 from acrobot_drake.scenario import load_scenario
 
@@ -47,15 +49,7 @@ def table(results: Path) -> str:
 
 
 def main(argv: list[str]) -> int:
-    results = Path(argv[0]) if argv else Path("results/compare")
-    if not (results / "metrics.json").is_file():
-        print(
-            f"reproduction_table: no metrics.json in {str(results)!r}; run python -m acrobot_drake.compare first",
-            file=sys.stderr,
-        )
-        return 2
-    print(table(results))
-    return 0
+    return run_on_folder(argv, needs="metrics.json", prog="reproduction_table", report=table)
 
 
 if __name__ == "__main__":
