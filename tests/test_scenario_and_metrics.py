@@ -29,8 +29,7 @@ def test_dump_then_load_round_trips(tmp_path):
     path = tmp_path / "s.yaml"
     path.write_text(dump_scenario(sc))
     assert load_scenario(path) == sc
-    inf = load_scenario(tmp_path / "s.yaml")
-    assert inf.torque_limit == 3.5
+    # an infinite torque limit survives the trip as YAML's .inf
     path.write_text(dump_scenario(Scenario()))
     assert math.isinf(load_scenario(path).torque_limit)
 
