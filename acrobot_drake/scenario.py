@@ -72,6 +72,117 @@ class PaperMpcConfig:
     newton_max_iterations: int = 10
 
 
+#: Links a disturbance torque can act on (1: link 1, 2: link 2).
+LINKS: tuple[int, ...] = (1, 2)
+
+
+@dataclasses.dataclass
+class SensorConfig:
+    """The joint-angle encoders (used only when ``estimator.enabled``).
+
+    Only q1 and q2 are measured, once per control period at t_k; velocities are
+    not. A reading is ``wrap(delta * round((q + n) / delta))`` with n ~ N(0,
+    noise_std^2) drawn from the scenario's seed and delta = 2 pi /
+    counts_per_revolution (no quantisation if 0).
+
+    Attributes:
+        counts_per_revolution: encoder resolution, counts per 2 pi rad; 0 for
+            an unquantised reading.
+        noise_std: standard deviation of the additive Gaussian noise, rad.
+        delay_steps: 0 (the estimator at t_k gets the angles of t_k) or 1 (it
+            gets those of t_{k-1}; before the first sample the reading is 0).
+    """
+
+    counts_per_revolution: int = 0
+    noise_std: float = 0.0
+    delay_steps: int = 0
+
+
+@dataclasses.dataclass
+class EstimatorConfig:
+    """The steady-state discrete Kalman filter (LQE) on the angle readings.
+
+    Designed on the upright zero-order-hold model x_{k+1} = Ad x_k + Bd u_k + w_k,
+    y_k = C x_k + v_k (C picks q1, q2) with w ~ N(0, diag(process_noise_std^2))
+    and v ~ N(0, diag(measurement_noise_std^2)). Disabled, every controller gets
+    the true state (the paper's full state feedback).
+
+    Attributes:
+        enabled: feed the controllers the estimate instead of the true state.
+        process_noise_std: (4,) per-step standard deviations of w, public order,
+            in rad and rad/s; the filter's trust in its model.
+        measurement_noise_std: (2,) standard deviations of v for q1 and q2,
+            rad. An honest value is sqrt(noise_std^2 + delta^2 / 12) (the
+            quantisation error is uniform on +-delta/2).
+        initial_estimate: (4,) the estimate before the first reading, public
+            order, rad and rad/s.
+    """
+
+    enabled: bool = False
+    process_noise_std: list[float] = dataclasses.field(default_factory=lambda: [1e-4, 1e-2, 1e-4, 1e-2])
+    measurement_noise_std: list[float] = dataclasses.field(default_factory=lambda: [1e-3, 1e-3])
+    initial_estimate: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0])
+
+
+@dataclasses.dataclass
+class TorquePulse:
+    """A torque pulse on one link: ``torque`` N*m on [start, start + duration).
+
+    The torque is a pure moment about the joint axis (+y) applied to the link,
+    so a pulse on link 2 also acts on the shoulder coordinate (link 2's
+    absolute angle is q1 + q2). start and duration are whole numbers of control
+    periods (the disturbance is held like the torque); one period is an impulse
+    of torque * dt N*m*s.
+
+    Attributes:
+        link: 1 or 2.
+        start: s, a multiple of dt.
+        duration: s, a positive multiple of dt.
+        torque: N*m (any sign).
+    """
+
+    link: int = 1
+    start: float = 0.0
+    duration: float = 0.01
+    torque: float = 0.0
+
+
+@dataclasses.dataclass
+class DisturbanceConfig:
+    """External torques on the links, besides the motor.
+
+    Attributes:
+        pulses: torque pulses (see :class:`TorquePulse`).
+        bias_torque: (2,) constant torque on link 1 and link 2 for the whole
+            run, N*m (same convention as a pulse).
+    """
+
+    pulses: list[TorquePulse] = dataclasses.field(default_factory=list)
+    bias_torque: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0])
+
+
+@dataclasses.dataclass
+class ModelErrorConfig:
+    """The simulated plant differs from the nominal URDF the controllers and
+    the filter are designed on. Factors are applied to the parsed plant's
+    parameters (MultibodyPlant context), per link [link 1, link 2]; 1 is nominal.
+
+    Attributes:
+        mass_scale: scales the link mass and its central inertia together (the
+            same shape, denser material).
+        com_scale: scales the joint-to-centre-of-mass distance Lc.
+        inertia_scale: scales the central rotational inertia only.
+    """
+
+    mass_scale: list[float] = dataclasses.field(default_factory=lambda: [1.0, 1.0])
+    com_scale: list[float] = dataclasses.field(default_factory=lambda: [1.0, 1.0])
+    inertia_scale: list[float] = dataclasses.field(default_factory=lambda: [1.0, 1.0])
+
+    @property
+    def is_nominal(self) -> bool:
+        return all(v == 1.0 for v in (*self.mass_scale, *self.com_scale, *self.inertia_scale))
+
+
 def _default_Q() -> list[list[float]]:
     # Drake's acrobot LQR example weights diag(10, 10, 1, 1) in Drake's order
     # [q1, q2, q1dot, q2dot], here in the public order.
@@ -84,6 +195,7 @@ class Scenario:
 
     Attributes:
         name: a label written with the results.
+        description: one line saying what the scenario shows.
         x0: initial public state [q1, q1dot, q2, q2dot], in rad, rad/s, rad, rad/s.
         dt: control period and zero-order-hold discretisation step, in s.
         duration: simulated time, in s (rounded to a whole number of periods).
@@ -100,9 +212,19 @@ class Scenario:
             Runge-Kutta 3 integrator for the continuous plant (dimensionless).
         mpc: settings of the MathematicalProgram MPC.
         mpc_paper: settings of the paper's MPC.
+        seed: seeds the numpy Generator of every random draw (the encoder
+            noise); each controller's run starts from the same seed, so all
+            controllers meet the same noise.
+        computation_delay: if true, the torque computed at t_k is applied on
+            [t_{k+1}, t_{k+2}) (one control period of computation; 0 before).
+        sensors: the angle encoders (with ``estimator.enabled``).
+        estimator: the Kalman filter; disabled = full state feedback.
+        disturbances: external torque pulses and bias.
+        model_error: scale factors of the simulated plant against the URDF.
     """
 
     name: str = "paper"
+    description: str = "the paper's experiment: full state feedback, no torque limit, no noise"
     x0: list[float] = dataclasses.field(default_factory=lambda: [0.02, 0.0, 0.001, 0.01])
     dt: float = 0.01
     duration: float = 5.0
@@ -113,6 +235,12 @@ class Scenario:
     integrator_accuracy: float = 1e-8
     mpc: MpcConfig = dataclasses.field(default_factory=MpcConfig)
     mpc_paper: PaperMpcConfig = dataclasses.field(default_factory=PaperMpcConfig)
+    seed: int = 0
+    computation_delay: bool = False
+    sensors: SensorConfig = dataclasses.field(default_factory=SensorConfig)
+    estimator: EstimatorConfig = dataclasses.field(default_factory=EstimatorConfig)
+    disturbances: DisturbanceConfig = dataclasses.field(default_factory=DisturbanceConfig)
+    model_error: ModelErrorConfig = dataclasses.field(default_factory=ModelErrorConfig)
 
     # Derived values are computed, never stored, so they cannot drift.
     @property
@@ -244,4 +372,80 @@ def validate(scenario: Scenario) -> Scenario:
     iters = scenario.mpc_paper.newton_max_iterations
     if isinstance(iters, bool) or not isinstance(iters, int) or iters < 1:
         raise ScenarioError(f"mpc_paper.newton_max_iterations must be an integer >= 1, got {iters!r}")
+    _validate_extensions(scenario)
     return scenario
+
+
+def _check_int(value, what: str, *, minimum: int, maximum: int | None = None) -> None:
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, int)
+        or value < minimum
+        or (maximum is not None and value > maximum)
+    ):
+        bound = f">= {minimum}" if maximum is None else f"in {minimum}..{maximum}"
+        raise ScenarioError(f"{what} must be an integer {bound}, got {value!r}")
+
+
+def _check_vector(value, what: str, size: int, *, positive: bool = False, nonnegative: bool = False) -> np.ndarray:
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ScenarioError(f"{what} must be {size} numbers, got {value!r}") from None
+    if array.shape != (size,):
+        raise ScenarioError(f"{what} must have {size} entries, got {value!r}")
+    if not np.all(np.isfinite(array)):
+        raise ScenarioError(f"{what} must be finite, got {value!r}")
+    if positive and not np.all(array > 0):
+        raise ScenarioError(f"{what} must be > 0, got {value!r}")
+    if nonnegative and not np.all(array >= 0):
+        raise ScenarioError(f"{what} must be >= 0, got {value!r}")
+    return array
+
+
+def _is_multiple(value: float, dt: float) -> bool:
+    return abs(value / dt - round(value / dt)) <= 1e-9 * max(1.0, abs(value / dt))
+
+
+def _validate_extensions(scenario: Scenario) -> None:
+    """The sensor, estimator, actuator, disturbance and model-error fields."""
+    if not isinstance(scenario.description, str) or "\n" in scenario.description:
+        raise ScenarioError(f"description must be one line of text, got {scenario.description!r}")
+    _check_int(scenario.seed, "seed", minimum=0)
+    if not isinstance(scenario.computation_delay, bool):
+        raise ScenarioError(f"computation_delay must be true or false, got {scenario.computation_delay!r}")
+    sensors, estimator = scenario.sensors, scenario.estimator
+    _check_int(sensors.counts_per_revolution, "sensors.counts_per_revolution", minimum=0)
+    _check_finite_positive(sensors.noise_std, "sensors.noise_std (rad)", allow_zero=True)
+    _check_int(sensors.delay_steps, "sensors.delay_steps", minimum=0, maximum=1)
+    if not isinstance(estimator.enabled, bool):
+        raise ScenarioError(f"estimator.enabled must be true or false, got {estimator.enabled!r}")
+    if not estimator.enabled and sensors != SensorConfig():
+        # Without the filter the controllers see the true state: sensor
+        # settings would silently do nothing.
+        raise ScenarioError("sensors are set but estimator.enabled is false; the sensors feed only the estimator")
+    _check_vector(estimator.process_noise_std, "estimator.process_noise_std", 4, nonnegative=True)
+    _check_vector(estimator.measurement_noise_std, "estimator.measurement_noise_std", 2, positive=True)
+    _check_vector(estimator.initial_estimate, "estimator.initial_estimate", 4)
+    disturbances = scenario.disturbances
+    _check_vector(disturbances.bias_torque, "disturbances.bias_torque (N*m)", 2)
+    for i, pulse in enumerate(disturbances.pulses):
+        label = f"disturbances.pulses[{i}]"
+        if isinstance(pulse.link, bool) or pulse.link not in LINKS:
+            raise ScenarioError(f"{label}.link must be 1 or 2, got {pulse.link!r}")
+        _check_finite_positive(pulse.start, f"{label}.start (s)", allow_zero=True)
+        _check_finite_positive(pulse.duration, f"{label}.duration (s)")
+        for what, value in (("start", pulse.start), ("duration", pulse.duration)):
+            if not _is_multiple(value, scenario.dt):
+                raise ScenarioError(
+                    f"{label}.{what} must be a whole number of periods dt = {scenario.dt!r} s, got {value!r}"
+                )
+        if (
+            isinstance(pulse.torque, bool)
+            or not isinstance(pulse.torque, (int, float))
+            or not math.isfinite(pulse.torque)
+        ):
+            raise ScenarioError(f"{label}.torque (N*m) must be a finite number, got {pulse.torque!r}")
+    error = scenario.model_error
+    for what in ("mass_scale", "com_scale", "inertia_scale"):
+        _check_vector(getattr(error, what), f"model_error.{what}", 2, positive=True)

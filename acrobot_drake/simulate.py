@@ -1,20 +1,30 @@
-"""The closed loop: plant, public-state converter, controller and loggers.
+"""The closed loop: plant, sensors, estimator, controller, motor and loggers.
 
 One function, :func:`add_closed_loop`, wires any controller into a
 ``DiagramBuilder``; :func:`simulate` builds, runs and reads back the logs. The
 path is the same for every controller.
 
-Diagram::
+Diagram (bracketed parts only when the scenario asks for them)::
 
     plant (MultibodyPlant + SceneGraph, continuous)
-      state (Drake order) --> PublicStateConverter --x--> controller --u--> plant actuation
-    loggers (VectorLogSink, period dt): converter.x, controller.u,
-                                        controller.solve_time, controller.fallback
+      state (Drake order) --> PublicStateConverter --x--> controller.x
+                                 [--x--> AngleEncoders --y--> KalmanFilterSystem --x_hat--> controller.x]
+    controller.u --[ZeroOrderHold: one period of computation delay]--> Saturation (+-torque_limit)
+                 --> plant actuation (and KalmanFilterSystem.u: the filter predicts with the applied torque)
+    [DisturbanceTorques --> plant applied_generalized_force]
+    loggers (VectorLogSink, period dt): x, applied u, controller.solve_time,
+                                        controller.fallback [, x_hat, y]
 
-Logging order (FINDINGS.md): a periodic publish at t_k runs before the
-controller's discrete update at t_k, so the state logger's sample k is x(t_k),
-while the controller-output loggers' sample k+1 is the value computed at t_k
-(held on [t_k, t_{k+1})). :func:`simulate` undoes that shift once, here.
+Every controller meets the same motor: the Saturation system, whatever the
+controller itself does about the limit.
+
+Logging order (FINDINGS.md): a periodic publish at t_k runs before the discrete
+updates at t_k, so the state logger's sample k is x(t_k), while the loggers of
+values held as discrete state (the torque) hold at sample k+1 the value for
+[t_k, t_{k+1}). :func:`simulate` undoes that shift once, here. The estimate and
+the reading are computed from the state before t_k's updates, exactly as the
+controller's update at t_k reads them, so their sample k is the one used at t_k
+(no shift).
 """
 
 from __future__ import annotations
@@ -27,11 +37,15 @@ from collections.abc import Callable
 import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput
+from pydrake.systems.primitives import LogVectorOutput, Saturation, ZeroOrderHold
 
 from acrobot_drake.controllers import DiscreteController
+from acrobot_drake.disturbances import DisturbanceTorques
+from acrobot_drake.estimator import KalmanFilterSystem, design_kalman
+from acrobot_drake.model_error import apply_model_error
 from acrobot_drake.plant import add_plant_with_scene_graph, set_public_state
-from acrobot_drake.scenario import Scenario
+from acrobot_drake.scenario import DisturbanceConfig, Scenario
+from acrobot_drake.sensors import AngleEncoders
 from acrobot_drake.state import PublicStateConverter
 
 
@@ -47,33 +61,102 @@ class ClosedLoop:
     u_logger: object
     solve_time_logger: object
     fallback_logger: object
+    saturation: object = None
+    delay: object = None
+    encoders: AngleEncoders | None = None
+    estimator: KalmanFilterSystem | None = None
+    disturbance: DisturbanceTorques | None = None
+    x_hat_logger: object = None
+    y_logger: object = None
 
 
-def add_closed_loop(*, builder: DiagramBuilder, controller: DiscreteController) -> ClosedLoop:
-    """Adds the plant, the converter, ``controller`` and the loggers to ``builder``.
+def add_closed_loop(
+    *, builder: DiagramBuilder, controller: DiscreteController, scenario: Scenario | None = None
+) -> ClosedLoop:
+    """Adds the plant, the converter, ``controller``, the motor and the loggers to ``builder``.
 
     Args:
         builder: an unbuilt DiagramBuilder.
-        controller: any :class:`DiscreteController`; its period sets the loggers'.
+        controller: any :class:`DiscreteController`; its period sets the loggers',
+            its design the torque limit and the filter's linear model.
+        scenario: adds the scenario's encoders and Kalman filter, computation
+            delay and disturbances (model error is a context setting, see
+            :func:`simulate`); None for full state feedback and no delay or
+            disturbance. The encoder noise is drawn from a Generator seeded
+            with ``scenario.seed``, new for each call.
 
     Returns:
         Handles to every added system (add more before ``builder.Build()``).
     """
+    dt = controller.period
     plant, scene_graph = add_plant_with_scene_graph(builder)
     converter = builder.AddSystem(PublicStateConverter())
     converter.set_name("public_state")
     builder.AddSystem(controller)
     builder.Connect(plant.get_state_output_port(), converter.get_input_port())
-    builder.Connect(converter.get_output_port(), controller.get_input_port())
-    builder.Connect(controller.GetOutputPort("u"), plant.get_actuation_input_port())
-    dt = controller.period
+
+    # The motor: every controller's torque passes the same saturation.
+    limit = float(controller.design.torque_limit)
+    saturation = builder.AddSystem(Saturation(np.array([-limit]), np.array([limit])))
+    saturation.set_name("motor_saturation")
+    delay = None
+    if scenario is not None and scenario.computation_delay:
+        # Samples u at t_k before the controller's update at t_k, i.e. the
+        # torque computed at t_{k-1}, and holds it on [t_k, t_{k+1}).
+        delay = builder.AddSystem(ZeroOrderHold(period_sec=dt, vector_size=1, offset_sec=0.0))
+        delay.set_name("computation_delay")
+        builder.Connect(controller.GetOutputPort("u"), delay.get_input_port())
+        builder.Connect(delay.get_output_port(), saturation.get_input_port())
+    else:
+        builder.Connect(controller.GetOutputPort("u"), saturation.get_input_port())
+    builder.Connect(saturation.get_output_port(), plant.get_actuation_input_port())
+
+    encoders = estimator = None
+    if scenario is not None and scenario.estimator.enabled:
+        sensors, cfg = scenario.sensors, scenario.estimator
+        encoders = builder.AddSystem(
+            AngleEncoders(
+                dt=dt,
+                counts_per_revolution=sensors.counts_per_revolution,
+                noise_std=sensors.noise_std,
+                delay_steps=sensors.delay_steps,
+                rng=np.random.default_rng(scenario.seed),
+            )
+        )
+        encoders.set_name("encoders")
+        kalman = design_kalman(
+            model=controller.design.model,
+            process_noise_std=np.asarray(cfg.process_noise_std, dtype=float),
+            measurement_noise_std=np.asarray(cfg.measurement_noise_std, dtype=float),
+            delay_steps=sensors.delay_steps,
+        )
+        estimator = builder.AddSystem(
+            KalmanFilterSystem(design=kalman, dt=dt, initial_estimate=np.asarray(cfg.initial_estimate, dtype=float))
+        )
+        estimator.set_name("kalman_filter")
+        builder.Connect(converter.get_output_port(), encoders.get_input_port())
+        builder.Connect(encoders.GetOutputPort("y"), estimator.GetInputPort("y"))
+        builder.Connect(saturation.get_output_port(), estimator.GetInputPort("u"))
+        builder.Connect(estimator.GetOutputPort("x_hat"), controller.get_input_port())
+    else:
+        builder.Connect(converter.get_output_port(), controller.get_input_port())
+
+    disturbance = None
+    if scenario is not None and scenario.disturbances != DisturbanceConfig():
+        disturbance = builder.AddSystem(DisturbanceTorques(config=scenario.disturbances, dt=dt))
+        disturbance.set_name("disturbances")
+        builder.Connect(disturbance.get_output_port(), plant.get_applied_generalized_force_input_port())
+
     loggers = {}
-    for name, port in (
+    ports = [
         ("state", converter.get_output_port()),
-        ("u", controller.GetOutputPort("u")),
+        ("u", saturation.get_output_port()),
         ("solve_time", controller.GetOutputPort("solve_time")),
         ("fallback", controller.GetOutputPort("fallback")),
-    ):
+    ]
+    if estimator is not None:
+        ports += [("x_hat", estimator.GetOutputPort("x_hat")), ("y", encoders.GetOutputPort("y"))]
+    for name, port in ports:
         logger = LogVectorOutput(port, builder, publish_period=dt)
         logger.set_name(f"{name}_logger")
         loggers[name] = logger
@@ -86,6 +169,13 @@ def add_closed_loop(*, builder: DiagramBuilder, controller: DiscreteController) 
         u_logger=loggers["u"],
         solve_time_logger=loggers["solve_time"],
         fallback_logger=loggers["fallback"],
+        saturation=saturation,
+        delay=delay,
+        encoders=encoders,
+        estimator=estimator,
+        disturbance=disturbance,
+        x_hat_logger=loggers.get("x_hat"),
+        y_logger=loggers.get("y"),
     )
 
 
@@ -97,10 +187,14 @@ class Trajectory:
         controller: the controller's name.
         t: (K,) sample times t_k = k dt, s.
         x: (K, 4) public state at t_k, rad and rad/s.
-        u: (K,) torque applied on [t_k, t_k + dt), N*m.
+        u: (K,) torque the plant received on [t_k, t_k + dt) (after the motor's
+            saturation and any computation delay), N*m.
         solve_time: (K,) wall-clock time of the controller's update at t_k, s.
         fallback: (K,) True where the update at t_k fell back to saturated LQR.
         x_final: (4,) public state at the end time K dt.
+        x_hat: (K, 4) the Kalman filter's estimate the controller used at t_k,
+            or None when the controller saw the true state.
+        y: (K, 2) the encoder reading [q1, q2] the filter used at t_k, rad, or None.
     """
 
     controller: str
@@ -110,6 +204,8 @@ class Trajectory:
     solve_time: np.ndarray
     fallback: np.ndarray
     x_final: np.ndarray
+    x_hat: np.ndarray | None = None
+    y: np.ndarray | None = None
 
 
 def read_trajectory(loop: ClosedLoop, diagram_context, *, num_steps: int) -> Trajectory:
@@ -140,6 +236,15 @@ def read_trajectory(loop: ClosedLoop, diagram_context, *, num_steps: int) -> Tra
             raise RuntimeError(f"{name} log has {t_log.size} samples, expected {num_steps + 1}")
         # Sample k+1 holds what the update at t_k computed (see module docstring).
         shifted[name] = data[0, 1:]
+    unshifted = {}
+    for name, logger in (("x_hat", loop.x_hat_logger), ("y", loop.y_logger)):
+        if logger is None:
+            unshifted[name] = None
+            continue
+        t_log, data = log_of(logger)
+        if t_log.shape != expected.shape:
+            raise RuntimeError(f"{name} log has {t_log.size} samples, expected {num_steps + 1}")
+        unshifted[name] = data[:, :-1].T.copy()
     return Trajectory(
         controller=loop.controller.get_name(),
         t=expected[:-1],
@@ -148,6 +253,8 @@ def read_trajectory(loop: ClosedLoop, diagram_context, *, num_steps: int) -> Tra
         solve_time=shifted["solve_time"].copy(),
         fallback=shifted["fallback"] > 0.5,
         x_final=states[:, -1].copy(),
+        x_hat=unshifted["x_hat"],
+        y=unshifted["y"],
     )
 
 
@@ -174,7 +281,7 @@ def simulate(
         The logged trajectory, ``scenario.num_steps`` rows.
     """
     builder = DiagramBuilder()
-    loop = add_closed_loop(builder=builder, controller=controller)
+    loop = add_closed_loop(builder=builder, controller=controller, scenario=scenario)
     if meldis_lcm is not None:
         from pydrake.geometry import DrakeVisualizer
 
@@ -185,7 +292,9 @@ def simulate(
     integrator = simulator.get_mutable_integrator()
     integrator.set_target_accuracy(scenario.integrator_accuracy)
     context = simulator.get_mutable_context()
-    set_public_state(loop.plant, loop.plant.GetMyMutableContextFromRoot(context), scenario.x0_array)
+    plant_context = loop.plant.GetMyMutableContextFromRoot(context)
+    apply_model_error(loop.plant, plant_context, scenario.model_error)
+    set_public_state(loop.plant, plant_context, scenario.x0_array)
     num_steps = scenario.num_steps
     end_time = num_steps * scenario.dt
     if progress is not None:

@@ -1,0 +1,217 @@
+"""Linear quadratic estimation: a steady-state discrete Kalman filter on the angles.
+
+The filter is designed on the upright zero-order-hold model (public order,
+x in rad and rad/s, u in N*m, y the two joint angles in rad)::
+
+    x_{k+1} = Ad x_k + Bd u_k + w_k,   w_k ~ N(0, W)
+    y_k     = C x_k + v_k,             v_k ~ N(0, V),   C = [[1,0,0,0],[0,0,1,0]]
+
+P is the stabilising solution of the filter's discrete algebraic Riccati
+equation, the steady-state covariance of the *a priori* error x_k - x̂_{k|k-1}::
+
+    P = Ad P Ad^T - Ad P C^T (C P C^T + V)^-1 C P Ad^T + W
+
+and L = P C^T (C P C^T + V)^-1 is the measurement-update gain. Drake's
+``DiscreteTimeSteadyStateKalmanFilter`` returns the predictor gain Ad L (a test
+checks the two agree); P comes from SciPy's DARE solver.
+
+Timing (the controller at t_k uses the filter's output at t_k):
+
+- ``delay_steps = 0``, **current-estimate form**: the reading y_k of t_k is
+  available at t_k, and the output is x̂_{k|k}: predict x̂_{k|k-1} = Ad x̂_{k-1|k-1}
+  + Bd u_{k-1}, correct with y_k. Error covariance (I - L C) P.
+- ``delay_steps = 1``, **predictor form**: at t_k only y_{k-1} is available;
+  the output is x̂_{k|k-1}: correct x̂_{k-1|k-2} with y_{k-1}, then predict with
+  u_{k-1}. Error covariance P.
+
+u_{k-1} is the torque the plant actually received on [t_{k-1}, t_k): the
+saturated, possibly delayed motor torque, never the controller's request.
+Innovations y - C x̂ are wrapped to [-pi, pi], and so are the estimate's angles.
+
+In the Drake diagram the filter is :class:`KalmanFilterSystem`: its discrete
+state is updated at t_k, and its output is computed from that state and its
+inputs (direct feedthrough from ``y`` and ``u``), so that the controller's
+update at t_k, which sees every system's state from before t_k's updates, reads
+the estimate of t_k and not the one of t_{k-1}.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import scipy.linalg
+from pydrake.systems.estimators import DiscreteTimeSteadyStateKalmanFilter
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from acrobot_drake.linearization import LinearModel
+from acrobot_drake.state import ANGLE_INDICES, wrap_angles
+
+#: The measurement matrix (2, 4): the encoders read q1 and q2 of [q1, q1dot, q2, q2dot].
+C_ANGLES: np.ndarray = np.eye(4)[list(ANGLE_INDICES)]
+
+
+def _wrap(angle: np.ndarray) -> np.ndarray:
+    return angle - 2.0 * np.pi * np.round(angle / (2.0 * np.pi))
+
+
+@dataclasses.dataclass(frozen=True)
+class KalmanDesign:
+    """A steady-state Kalman filter for one linear model and noise model.
+
+    Attributes:
+        Ad: (4, 4), Bd: (4, 1) discrete model. C: (2, 4) measurement matrix.
+        W: (4, 4) process noise covariance per step. V: (2, 2) measurement
+            noise covariance, rad^2.
+        P: (4, 4) steady-state a priori error covariance (DARE solution).
+        L: (4, 2) measurement-update gain, x̂_{k|k} = x̂_{k|k-1} + L (y_k - C x̂_{k|k-1}).
+        delay_steps: 0 (output x̂_{k|k}) or 1 (output x̂_{k|k-1}, readings one
+            step old).
+    """
+
+    Ad: np.ndarray
+    Bd: np.ndarray
+    C: np.ndarray
+    W: np.ndarray
+    V: np.ndarray
+    P: np.ndarray
+    L: np.ndarray
+    delay_steps: int
+
+    @property
+    def predictor_gain(self) -> np.ndarray:
+        """(4, 2) Ad L: the gain of x̂_{k+1|k} = Ad x̂_{k|k-1} + Bd u_k + Ad L (y_k - C x̂_{k|k-1})."""
+        return self.Ad @ self.L
+
+    @property
+    def error_covariance(self) -> np.ndarray:
+        """(4, 4) steady-state covariance of x_k - (the filter's output at t_k)."""
+        if self.delay_steps == 0:
+            I_LC = np.eye(4) - self.L @ self.C
+            # Joseph form: symmetric and equal to (I - L C) P at the optimal L.
+            return I_LC @ self.P @ I_LC.T + self.L @ self.V @ self.L.T
+        return self.P
+
+    @property
+    def error_dynamics(self) -> np.ndarray:
+        """(4, 4) F with e_{k+1} = F e_k + (noise) for the output's error e."""
+        if self.delay_steps == 0:
+            return (np.eye(4) - self.L @ self.C) @ self.Ad
+        return self.Ad - self.Ad @ self.L @ self.C
+
+    def step(self, memory: np.ndarray, y: np.ndarray, u_previous: float) -> np.ndarray:
+        """One filter step at t_k, as the Drake system runs it.
+
+        Args:
+            memory: (4,) x̂_{k-1|k-1} (delay 0) or x̂_{k-1|k-2} (delay 1),
+                public order.
+            y: (2,) the reading available at t_k (of t_k for delay 0, of
+                t_{k-1} for delay 1), rad.
+            u_previous: torque applied on [t_{k-1}, t_k), N*m.
+
+        Returns:
+            (4,) the estimate used at t_k, x̂_{k|k} or x̂_{k|k-1}, angles wrapped;
+            it is also the next step's ``memory``.
+        """
+        memory = np.asarray(memory, dtype=float)
+        y = np.asarray(y, dtype=float)
+        if self.delay_steps == 0:
+            prior = self.Ad @ memory + self.Bd[:, 0] * u_previous
+            estimate = prior + self.L @ _wrap(y - self.C @ prior)
+        else:
+            corrected = memory + self.L @ _wrap(y - self.C @ memory)
+            estimate = self.Ad @ corrected + self.Bd[:, 0] * u_previous
+        return wrap_angles(estimate)
+
+    def initial_memory(self, initial_estimate: np.ndarray) -> np.ndarray:
+        """The memory that makes the first prior equal ``initial_estimate``
+        with no torque before t = 0 (delay 0: Ad^-1 x̂_0; delay 1: the estimate
+        itself, corrected by the zero reading held before the first sample)."""
+        x0 = np.asarray(initial_estimate, dtype=float)
+        if self.delay_steps == 0:
+            return np.linalg.solve(self.Ad, x0)
+        return x0
+
+
+def design_kalman(
+    *, model: LinearModel, process_noise_std: np.ndarray, measurement_noise_std: np.ndarray, delay_steps: int
+) -> KalmanDesign:
+    """Designs the steady-state filter.
+
+    Args:
+        model: the upright discrete model (public order).
+        process_noise_std: (4,) per-step standard deviations of w, rad and rad/s.
+        measurement_noise_std: (2,) standard deviations of v, rad (> 0).
+        delay_steps: 0 or 1 (see the module docstring).
+
+    Raises:
+        ValueError: a bad size or value, or no stabilising DARE solution.
+    """
+    w = np.asarray(process_noise_std, dtype=float)
+    v = np.asarray(measurement_noise_std, dtype=float)
+    if w.shape != (4,) or v.shape != (2,) or not np.all(w >= 0) or not np.all(v > 0):
+        raise ValueError(
+            f"process_noise_std must be 4 values >= 0 and measurement_noise_std 2 values > 0, got {w}, {v}"
+        )
+    if delay_steps not in (0, 1):
+        raise ValueError(f"delay_steps must be 0 or 1, got {delay_steps!r}")
+    Ad, Bd, C = model.Ad, model.Bd, C_ANGLES
+    W, V = np.diag(w**2), np.diag(v**2)
+    try:
+        P = scipy.linalg.solve_discrete_are(Ad.T, C.T, W, V)
+    except (ValueError, np.linalg.LinAlgError) as e:
+        raise ValueError(f"no stabilising Kalman filter for these noise levels: {e}") from None
+    P = 0.5 * (P + P.T)
+    L = P @ C.T @ np.linalg.inv(C @ P @ C.T + V)
+    # Drake's gain is the predictor gain Ad L; use it as the check that both
+    # solvers found the same stabilising solution.
+    L_drake = np.asarray(DiscreteTimeSteadyStateKalmanFilter(Ad, C, W, V))
+    if not np.allclose(Ad @ L, L_drake, rtol=1e-6, atol=1e-9 * max(1.0, np.abs(L_drake).max())):
+        raise ValueError("the Kalman gains of SciPy's and Drake's Riccati solvers disagree (ill-posed noise model)")
+    design = KalmanDesign(Ad=Ad, Bd=Bd, C=C, W=W, V=V, P=P, L=L, delay_steps=int(delay_steps))
+    if np.abs(np.linalg.eigvals(design.error_dynamics)).max() >= 1.0:
+        raise ValueError("the Kalman filter's error dynamics are not stable")
+    return design
+
+
+class KalmanFilterSystem(LeafSystem):
+    """The steady-state Kalman filter as a Drake system, updated every dt.
+
+    Ports:
+        input ``y`` (2): the encoder reading available at t_k, [q1, q2], rad.
+        input ``u`` (1): the torque the plant receives (after saturation and
+            any delay), N*m; read at t_k it is the torque of [t_{k-1}, t_k).
+        output ``x_hat`` (4): the estimate used at t_k, public order, rad and
+            rad/s (direct feedthrough from ``y`` and ``u``; see the module
+            docstring for why).
+
+    State: one discrete vector (4), the filter's memory (see :meth:`KalmanDesign.step`).
+    """
+
+    def __init__(self, *, design: KalmanDesign, dt: float, initial_estimate: np.ndarray):
+        """
+        Args:
+            design: the filter. dt: sample period, s.
+            initial_estimate: (4,) estimate before the first reading, public order.
+        """
+        super().__init__()
+        self._design = design
+        self._y = self.DeclareVectorInputPort("y", 2)
+        self._u = self.DeclareVectorInputPort("u", 1)
+        self._memory = self.DeclareDiscreteState(design.initial_memory(initial_estimate))
+        self.DeclareVectorOutputPort("x_hat", 4, self._calc_estimate)
+        self.DeclarePeriodicDiscreteUpdateEvent(period_sec=float(dt), offset_sec=0.0, update=self._update)
+
+    @property
+    def design(self) -> KalmanDesign:
+        return self._design
+
+    def _estimate(self, context) -> np.ndarray:
+        memory = context.get_discrete_state(self._memory).get_value()
+        return self._design.step(memory, self._y.Eval(context), float(self._u.Eval(context)[0]))
+
+    def _calc_estimate(self, context, output: BasicVector) -> None:
+        output.SetFromVector(self._estimate(context))
+
+    def _update(self, context, discrete_state) -> None:
+        discrete_state.get_mutable_vector(self._memory).SetFromVector(self._estimate(context))
