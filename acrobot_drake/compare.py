@@ -28,7 +28,7 @@ import numpy as np
 from acrobot_drake.controllers import DESCRIPTIONS, DiscreteController, make_controller
 from acrobot_drake.logs import write_csv
 from acrobot_drake.lqr import Design, design_for
-from acrobot_drake.metrics import compute_metrics
+from acrobot_drake.metrics import SUCCESS_BAND_RAD, SUCCESS_WINDOW_S, compute_metrics
 from acrobot_drake.paper import REPORTED
 from acrobot_drake.paper_mpc import unconstrained_gain
 from acrobot_drake.plots import FIGURE_FILES, write_figures
@@ -38,9 +38,11 @@ from acrobot_drake.scenario import (
     ScenarioError,
     dump_scenario,
     load_scenario,
+    named_scenarios,
     validate,
 )
 from acrobot_drake.simulate import Trajectory, print_progress, simulate
+from acrobot_drake.state import PUBLIC_STATE_NAMES, PUBLIC_STATE_UNITS
 
 DEFAULT_OUT = Path("results") / "compare"
 
@@ -112,6 +114,7 @@ def run_comparison(
             R=float(design.R[0, 0]),
             dt=scenario.dt,
             solves=controller.solves_optimisation,
+            torque_limit=float(scenario.torque_limit),
         )
     return Comparison(scenario=scenario, design=design, trajectories=trajectories, metrics=metrics)
 
@@ -136,7 +139,7 @@ def write_results(comparison: Comparison, out_dir: Path, *, plots: bool = True) 
     staging = Path(tempfile.mkdtemp(prefix=".compare-staging-", dir=out_dir))
     try:
         for name, tr in comparison.trajectories.items():
-            write_csv(staging / f"{name}.csv", t=tr.t, x=tr.x, u=tr.u)
+            write_csv(staging / f"{name}.csv", t=tr.t, x=tr.x, u=tr.u, x_hat=tr.x_hat)
         (staging / "metrics.json").write_text(json.dumps(comparison.metrics, indent=2, allow_nan=False) + "\n")
         (staging / "scenario.yaml").write_text(dump_scenario(comparison.scenario))
         if plots:
@@ -181,6 +184,7 @@ def format_report(comparison: Comparison) -> str:
     lines = []
     limit = "none" if math.isinf(sc.torque_limit) else f"{sc.torque_limit:g} N*m"
     lines.append(f"Scenario {sc.name!r}: x0 = {list(sc.x0)}, dt = {sc.dt:g} s, {sc.duration:g} s simulated")
+    lines.append(f"  {sc.description}")
     lines.append(
         "Plant: Spong acrobot parameters from models/acrobot.urdf (the paper's Table 1 is "
         "unavailable), frictionless, continuous-time, elbow torque held over each period."
@@ -220,6 +224,32 @@ def format_report(comparison: Comparison) -> str:
     rows.append(["cost sum x'Qx + R u^2", "-", "-", *[_fmt(comparison.metrics[n]["cost"]) for n in names]])
     rows.append(["||x(T)||", "-", "-", *[_fmt(comparison.metrics[n]["final_state_norm"]) for n in names]])
     rows.append(["fallbacks to sat. LQR", "-", "-", *[str(comparison.metrics[n]["fallbacks"]) for n in names]])
+    rows.append(
+        [
+            "steps at torque limit (%)",
+            "-",
+            "-",
+            *[f"{100 * comparison.metrics[n]['torque_limit_fraction']:.1f}" for n in names],
+        ]
+    )
+    rows.append(
+        [
+            f"balanced (|q| <= {SUCCESS_BAND_RAD:g} rad, last {SUCCESS_WINDOW_S:g} s)",
+            "-",
+            "-",
+            *["yes" if comparison.metrics[n]["success"] else "NO" for n in names],
+        ]
+    )
+    if any("estimation_rms" in comparison.metrics[n] for n in names):
+        for state, unit in zip(PUBLIC_STATE_NAMES, PUBLIC_STATE_UNITS, strict=True):
+            rows.append(
+                [
+                    f"RMS {state} - estimate ({unit})",
+                    "-",
+                    "-",
+                    *[_fmt(comparison.metrics[n].get("estimation_rms", {}).get(state, "-")) for n in names],
+                ]
+            )
     for stat in ("median", "p99"):
         rows.append(
             [
@@ -285,8 +315,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--scenario",
-        metavar="FILE",
-        help="scenario YAML file, or a shipped scenario name; options below override it",
+        metavar="NAME_OR_FILE",
+        help="a shipped scenario name (see --list-scenarios) or a scenario YAML file; options below override it",
+    )
+    parser.add_argument(
+        "--list-scenarios", action="store_true", help="print the shipped scenarios, one line each, and exit"
     )
     parser.add_argument(
         "--x0",
@@ -346,6 +379,19 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
     return validate(dataclasses.replace(scenario, **overrides))
 
 
+def format_scenario_list() -> str:
+    """The shipped scenarios, ``name  description``, one per line, sorted by name."""
+    rows = []
+    for name, path in sorted(named_scenarios().items()):
+        try:
+            description = load_scenario(path).description
+        except ScenarioError as e:
+            description = f"(unreadable: {e})"
+        rows.append((name, description))
+    width = max(len(name) for name, _ in rows)
+    return "\n".join(f"{name.ljust(width)}  {description}" for name, description in rows)
+
+
 def _override_text(value) -> str:
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(f"{v:g}" for v in value) + "]"
@@ -356,6 +402,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     prog = parser.prog
+    if args.list_scenarios:
+        print(format_scenario_list())
+        return 0
     try:
         scenario = scenario_from_args(args)
     except ScenarioError as e:

@@ -15,6 +15,16 @@ Definitions (public state, SI units):
 - ``fallbacks``: steps where the controller fell back to saturated LQR.
 - ``solve_time_ms``: median, p99 and max of the controller's per-step wall
   time, ms (for controllers that solve an optimisation problem).
+- ``success``: the acrobot stays balanced: over the last ``SUCCESS_WINDOW_S``
+  seconds of the run and at its end, |q1| and |q2| (wrapped to [-pi, pi]) stay
+  within ``SUCCESS_BAND_RAD`` of upright.
+- ``stopped_at_s``: None, or the time the run was stopped because a joint
+  speed exceeded ``simulate.RUNAWAY_SPEED`` (the other metrics then cover only
+  the steps completed).
+- ``torque_limit_fraction``: the fraction of steps whose applied |u| is at the
+  torque limit (within 1e-6 relative); 0 without a limit.
+- ``estimation_rms[s]`` (only when a Kalman filter ran): sqrt(mean_k (x_k -
+  x̂_k)^2) per state, angle differences wrapped, rad and rad/s.
 """
 
 from __future__ import annotations
@@ -22,10 +32,14 @@ from __future__ import annotations
 import numpy as np
 
 from acrobot_drake.simulate import Trajectory
-from acrobot_drake.state import PUBLIC_STATE_NAMES
+from acrobot_drake.state import ANGLE_INDICES, PUBLIC_STATE_NAMES, wrap_angles
 
 #: Fraction of the peak that bounds the settling band.
 SETTLING_BAND = 0.02
+#: Success band: |q1|, |q2| <= this, rad, over the final window.
+SUCCESS_BAND_RAD = 0.1
+#: Success window: the last this many seconds of the run, s.
+SUCCESS_WINDOW_S = 1.0
 
 
 def settling_time(t: np.ndarray, signal: np.ndarray, *, dt: float, band: float = SETTLING_BAND) -> float | None:
@@ -48,7 +62,33 @@ def settling_time(t: np.ndarray, signal: np.ndarray, *, dt: float, band: float =
     return float(t[last] + dt)
 
 
-def compute_metrics(trajectory: Trajectory, *, Q: np.ndarray, R: float, dt: float, solves: bool) -> dict:
+def balanced(trajectory: Trajectory, *, dt: float) -> bool:
+    """Whether |q1| and |q2| stay within SUCCESS_BAND_RAD over the last
+    SUCCESS_WINDOW_S seconds and at the end (see the module docstring)."""
+    if trajectory.stopped_at is not None:
+        return False
+    window = max(1, int(round(SUCCESS_WINDOW_S / dt)))
+    states = np.vstack([trajectory.x[-window:], trajectory.x_final[None, :]])
+    angles = wrap_angles(states)[:, list(ANGLE_INDICES)]
+    return bool(np.all(np.isfinite(angles)) and np.abs(angles).max() <= SUCCESS_BAND_RAD)
+
+
+def torque_limit_fraction(u: np.ndarray, torque_limit: float) -> float:
+    """Fraction of the steps with |u| at the limit (relative 1e-6); 0 for no limit."""
+    if not np.isfinite(torque_limit):
+        return 0.0
+    return float(np.mean(np.abs(u) >= torque_limit * (1.0 - 1e-6)))
+
+
+def compute_metrics(
+    trajectory: Trajectory,
+    *,
+    Q: np.ndarray,
+    R: float,
+    dt: float,
+    solves: bool,
+    torque_limit: float = float("inf"),
+) -> dict:
     """The metrics of one trajectory (see the module docstring).
 
     Args:
@@ -57,6 +97,7 @@ def compute_metrics(trajectory: Trajectory, *, Q: np.ndarray, R: float, dt: floa
         dt: control period, s.
         solves: whether the controller solves an optimisation problem (then
             ``solve_time_ms`` is reported).
+        torque_limit: the motor's |u| limit, N*m.
     """
     x, u = trajectory.x, trajectory.u
     metrics = {
@@ -68,7 +109,15 @@ def compute_metrics(trajectory: Trajectory, *, Q: np.ndarray, R: float, dt: floa
         "cost": float(np.einsum("ki,ij,kj->", x, Q, x) + R * float(u @ u)),
         "final_state_norm": float(np.linalg.norm(trajectory.x_final)),
         "fallbacks": int(np.count_nonzero(trajectory.fallback)),
+        "success": balanced(trajectory, dt=dt),
+        "stopped_at_s": trajectory.stopped_at,
+        "torque_limit_fraction": torque_limit_fraction(u, torque_limit),
     }
+    if trajectory.x_hat is not None:
+        error = wrap_angles(x - trajectory.x_hat)
+        metrics["estimation_rms"] = {
+            name: float(np.sqrt(np.mean(error[:, i] ** 2))) for i, name in enumerate(PUBLIC_STATE_NAMES)
+        }
     if solves:
         ms = 1e3 * trajectory.solve_time
         metrics["solve_time_ms"] = {

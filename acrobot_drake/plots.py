@@ -1,7 +1,8 @@
 """Figures in the spirit of the paper's Figs. 2-5, plus the torque.
 
 Each figure plots one signal against time, one curve per controller, from the
-logged trajectories only.
+logged trajectories only; where a Kalman filter ran, the estimate x̂ the
+controller used is drawn beside the true state, thin and dotted in the same colour.
 """
 
 from __future__ import annotations
@@ -39,6 +40,12 @@ FIGURE_FILES: tuple[str, ...] = tuple(f"{name}.png" for name in (*PUBLIC_STATE_N
 def _figure(signal: str, unit: str, series, subtitle: str):
     fig, ax = plt.subplots(figsize=(8, 4.2), dpi=110)
     for label, t, y, drawstyle in series:
+        if label.endswith(" estimate"):
+            # Same colour as its controller, thin and dotted: x̂ beside x.
+            colour = _STYLES.get(label.removesuffix(" estimate"), {}).get("color")
+            style = {"color": colour, "linestyle": ":", "alpha": 0.9}
+            ax.plot(t, y, label=label.replace(" estimate", " x̂"), drawstyle=drawstyle, linewidth=1.0, **style)
+            continue
         style = _STYLES.get(label, {})
         ax.plot(t, y, label=label, drawstyle=drawstyle, linewidth=1.6, **style)
     ax.axhline(0.0, color="black", linewidth=0.6)
@@ -69,6 +76,10 @@ def write_figures(trajectories: dict[str, Trajectory], folder: Path, *, subtitle
         for label, tr in trajectories.items():
             t, y = _break_wraps(tr.t, tr.x[:, i]) if i in ANGLE_INDICES else (tr.t, tr.x[:, i])
             series.append((label, t, y, "default"))
+            if tr.x_hat is not None:
+                # The estimate the controller used, next to the true state.
+                t, y = _break_wraps(tr.t, tr.x_hat[:, i]) if i in ANGLE_INDICES else (tr.t, tr.x_hat[:, i])
+                series.append((f"{label} estimate", t, y, "default"))
         paths.append(_save(_figure(name, unit, series, subtitle), folder / f"{name}.png"))
     # u_k is held on [t_k, t_k + dt): a step plot drawn from each sample forward.
     series = [(label, tr.t, tr.u, "steps-post") for label, tr in trajectories.items()]

@@ -119,7 +119,7 @@ class EstimatorConfig:
     """
 
     enabled: bool = False
-    process_noise_std: list[float] = dataclasses.field(default_factory=lambda: [1e-4, 1e-2, 1e-4, 1e-2])
+    process_noise_std: list[float] = dataclasses.field(default_factory=lambda: [1e-6, 3e-4, 1e-6, 3e-4])
     measurement_noise_std: list[float] = dataclasses.field(default_factory=lambda: [1e-3, 1e-3])
     initial_estimate: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0])
 

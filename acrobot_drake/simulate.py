@@ -36,7 +36,7 @@ from collections.abc import Callable
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import LogVectorOutput, Saturation, ZeroOrderHold
 
 from acrobot_drake.controllers import DiscreteController
@@ -47,6 +47,11 @@ from acrobot_drake.plant import add_plant_with_scene_graph, set_public_state
 from acrobot_drake.scenario import DisturbanceConfig, Scenario
 from acrobot_drake.sensors import AngleEncoders
 from acrobot_drake.state import PublicStateConverter
+
+#: A run stops when a joint speed exceeds this, rad/s: the controller has lost the
+#: acrobot (the passive fall from upright peaks near 20 rad/s), and an unbounded
+#: torque chasing it would make the integrator's steps ever smaller.
+RUNAWAY_SPEED = 100.0
 
 
 @dataclasses.dataclass
@@ -195,6 +200,9 @@ class Trajectory:
         x_hat: (K, 4) the Kalman filter's estimate the controller used at t_k,
             or None when the controller saw the true state.
         y: (K, 2) the encoder reading [q1, q2] the filter used at t_k, rad, or None.
+        stopped_at: None, or the time (s) the run was stopped because a joint
+            speed exceeded ``RUNAWAY_SPEED`` (the controller lost the acrobot);
+            then K is the number of steps completed and x_final the state at K dt.
     """
 
     controller: str
@@ -206,10 +214,15 @@ class Trajectory:
     x_final: np.ndarray
     x_hat: np.ndarray | None = None
     y: np.ndarray | None = None
+    stopped_at: float | None = None
 
 
-def read_trajectory(loop: ClosedLoop, diagram_context, *, num_steps: int) -> Trajectory:
+def read_trajectory(loop: ClosedLoop, diagram_context, *, num_steps: int | None) -> Trajectory:
     """Reads the loggers of a finished run back into a :class:`Trajectory`.
+
+    Args:
+        num_steps: the number of control steps run; None for a run stopped
+            early (then as many as the state log holds).
 
     Raises:
         RuntimeError: the logs do not hold one sample per period (a wiring or
@@ -222,6 +235,8 @@ def read_trajectory(loop: ClosedLoop, diagram_context, *, num_steps: int) -> Tra
 
     dt = loop.controller.period
     times, states = log_of(loop.state_logger)
+    if num_steps is None:
+        num_steps = times.size - 1
     expected = dt * np.arange(num_steps + 1)
     if times.shape != expected.shape or not np.allclose(times, expected, rtol=0.0, atol=1e-9 * max(1.0, dt)):
         raise RuntimeError(f"state log has {times.size} samples, expected {num_steps + 1} at t = k*{dt}")
@@ -278,7 +293,8 @@ def simulate(
         progress: called with the fraction of simulated time done, every 10%.
 
     Returns:
-        The logged trajectory, ``scenario.num_steps`` rows.
+        The logged trajectory, ``scenario.num_steps`` rows, or fewer if the run
+        was stopped because the acrobot ran away (``stopped_at`` is then set).
     """
     builder = DiagramBuilder()
     loop = add_closed_loop(builder=builder, controller=controller, scenario=scenario)
@@ -297,18 +313,28 @@ def simulate(
     set_public_state(loop.plant, plant_context, scenario.x0_array)
     num_steps = scenario.num_steps
     end_time = num_steps * scenario.dt
-    if progress is not None:
-        next_mark = [0.1]
+    next_mark = [0.1]
+    stopped = []
 
-        def monitor(root_context):
+    def monitor(root_context):
+        if progress is not None:
             done = root_context.get_time() / end_time
             while done + 1e-12 >= next_mark[0] and next_mark[0] <= 1.0 + 1e-9:
                 progress(next_mark[0])
                 next_mark[0] += 0.1
+        speeds = loop.plant.GetVelocities(loop.plant.GetMyContextFromRoot(root_context))
+        if not np.all(np.abs(speeds) <= RUNAWAY_SPEED):
+            stopped.append(root_context.get_time())
+            return EventStatus.ReachedTermination(diagram, f"a joint speed exceeds {RUNAWAY_SPEED:g} rad/s")
+        return EventStatus.Succeeded()
 
-        simulator.set_monitor(monitor)
+    simulator.set_monitor(monitor)
     simulator.Initialize()
     simulator.AdvanceTo(end_time)
+    if stopped:
+        trajectory = read_trajectory(loop, context, num_steps=None)
+        trajectory.stopped_at = float(stopped[0])
+        return trajectory
     return read_trajectory(loop, context, num_steps=num_steps)
 
 

@@ -2,6 +2,7 @@
 # Units: x0 in [rad, rad/s, rad, rad/s] (public order q1, q1dot, q2, q2dot),
 # dt and duration in s, torque_limit in N*m, R and W in 1/(N*m)^2.
 name: paper
+description: "the paper's experiment: full state feedback, no torque limit, no noise"
 x0: [0.02, 0.0, 0.001, 0.01]
 dt: 0.01
 duration: 5.0
@@ -28,3 +29,22 @@ mpc_paper:
   W: 0.01
   newton_tolerance: 1.0e-08
   newton_max_iterations: 10
+# Beyond the paper, all off here (see the other shipped scenarios).
+seed: 0                    # seeds every random draw (the encoder noise)
+computation_delay: false   # true: the torque computed at t_k is applied one period later
+sensors:                   # joint-angle encoders; used only when the estimator is enabled
+  counts_per_revolution: 0 # counts per turn; 0 = no quantisation
+  noise_std: 0.0           # rad
+  delay_steps: 0           # 0 or 1 sample
+estimator:                 # steady-state Kalman filter; disabled = the true state is fed back
+  enabled: false
+  process_noise_std: [1.0e-06, 3.0e-04, 1.0e-06, 3.0e-04]  # per step, rad and rad/s
+  measurement_noise_std: [1.0e-03, 1.0e-03]                # rad
+  initial_estimate: [0.0, 0.0, 0.0, 0.0]
+disturbances:
+  pulses: []               # e.g. - {link: 1, start: 1.0, duration: 0.1, torque: 3.0}  (s, s, N*m)
+  bias_torque: [0.0, 0.0]  # N*m on link 1, link 2
+model_error:               # the simulated plant against the URDF, per link; 1 = nominal
+  mass_scale: [1.0, 1.0]
+  com_scale: [1.0, 1.0]
+  inertia_scale: [1.0, 1.0]
