@@ -83,9 +83,10 @@ def add_closed_loop(
     Args:
         builder: an unbuilt DiagramBuilder.
         controller: any :class:`DiscreteController`; its period sets the loggers',
-            its design the torque limit and the filter's linear model.
-        scenario: adds the scenario's encoders and Kalman filter, computation
-            delay and disturbances (model error is a context setting, see
+            its design the filter's linear model (and the motor's torque limit
+            when no scenario is given).
+        scenario: sets the motor's torque limit and adds the scenario's
+            encoders and Kalman filter, computation delay and disturbances (model error is a context setting, see
             :func:`simulate`); None for full state feedback and no delay or
             disturbance. The encoder noise is drawn from a Generator seeded
             with ``scenario.seed``, new for each call.
@@ -101,7 +102,7 @@ def add_closed_loop(
     builder.Connect(plant.get_state_output_port(), converter.get_input_port())
 
     # The motor: every controller's torque passes the same saturation.
-    limit = float(controller.design.torque_limit)
+    limit = float(scenario.torque_limit if scenario is not None else controller.design.torque_limit)
     saturation = builder.AddSystem(Saturation(np.array([-limit]), np.array([limit])))
     saturation.set_name("motor_saturation")
     delay = None
