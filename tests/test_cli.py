@@ -146,3 +146,73 @@ def test_analysis_scripts_read_the_results_folder(cli_run):
     )
     assert table.returncode == 0, table.stderr
     assert "| q1 settling time (s) | 1 | 3 |" in table.stdout
+
+
+BAD_INPUTS_NEW = {
+    "sensors without estimator": ("sensors: {noise_std: 0.01}\n", "estimator.enabled is false"),
+    "bad pulse link": ("disturbances: {pulses: [{link: 0, start: 1.0, duration: 0.1, torque: 1.0}]}\n", "link"),
+    "pulse off the grid": (
+        "disturbances: {pulses: [{link: 1, start: 1.005, duration: 0.1, torque: 1.0}]}\n",
+        "periods",
+    ),
+    "negative mass scale": ("model_error: {mass_scale: [1.0, -1.0]}\n", "mass_scale"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_INPUTS_NEW))
+def test_bad_new_fields_exit_2_with_one_line_and_write_nothing(case, tmp_path, capsys):
+    text, fragment = BAD_INPUTS_NEW[case]
+    out = tmp_path / "out"
+    assert main(["--out", str(out), *_bad_scenario(tmp_path, text)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and fragment in lines[0], lines
+    assert not out.exists()
+
+
+def test_list_scenarios_prints_each_shipped_scenario_with_its_description(capsys):
+    from acrobot_drake.scenario import named_scenarios
+
+    assert main(["--list-scenarios"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    shipped = named_scenarios()
+    assert len(lines) == len(shipped)
+    for line, name in zip(lines, sorted(shipped), strict=True):
+        assert line.split()[0] == name
+        assert line.endswith(load_scenario(name).description)
+
+
+def test_named_scenario_with_an_estimator_logs_the_estimate(tmp_path, capsys):
+    out = tmp_path / "enc"
+    code = main(
+        ["--scenario", "encoders", "--duration", "0.2", "--controllers", "lqr", "--no-plots", "--out", str(out)]
+    )
+    assert code == 0
+    with (out / "lqr.csv").open() as f:
+        assert f.readline().strip() == "t,q1,q1dot,q2,q2dot,u,q1_hat,q1dot_hat,q2_hat,q2dot_hat"
+    log = read_csv(out / "lqr.csv")
+    metrics = json.loads((out / "metrics.json").read_text())["lqr"]
+    rms = np.sqrt(np.mean((log["q1dot"] - log["q1dot_hat"]) ** 2))
+    assert metrics["estimation_rms"]["q1dot"] == pytest.approx(rms, rel=1e-12)
+    ran = load_scenario(out / "scenario.yaml")
+    assert ran.estimator.enabled and ran.sensors.counts_per_revolution == 4096
+    report = capsys.readouterr().out
+    assert "RMS q1dot - estimate" in report and "balanced" in report
+
+
+def test_scenarios_table_rejects_an_unknown_scenario(tmp_path, capsys):
+    from acrobot_drake.scenarios_table import main as table_main
+
+    assert table_main(["--scenarios", "paper,nope", "--out", str(tmp_path / "t")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "nope" in err[0]
+    assert not (tmp_path / "t").exists()
+
+
+def test_scenarios_table_rows_come_from_the_metrics(paper_runs):
+    from acrobot_drake.scenarios_table import format_table
+
+    table = format_table({"paper": paper_runs})
+    rows = [line for line in table.splitlines() if line.startswith("| `paper`")]
+    assert len(rows) == len(paper_runs.metrics)
+    lqr = next(r for r in rows if "`lqr`" in r).split(" | ")
+    assert lqr[2] == "yes" and lqr[5] == f"{paper_runs.metrics['lqr']['cost']:.3g}"
