@@ -162,11 +162,14 @@ def _subtitle(comparison: Comparison) -> str:
     limit = "none" if math.isinf(sc.torque_limit) else f"{sc.torque_limit:g} N·m"
     q = ", ".join(f"{v:g}" for v in np.diag(comparison.design.Q))
     x0 = ", ".join(f"{v:g}" for v in sc.x0)
-    return (
+    text = (
         f"scenario {sc.name}: x0 = [{x0}], dt = {sc.dt:g} s, Spong parameters (paper's Table 1 unavailable)\n"
         f"Q = diag({q}), R = {sc.R:g}, horizon {sc.mpc.horizon}, mpc_paper W = {sc.mpc_paper.W:g}, "
         f"torque limit {limit}"
     )
+    if sc.description != Scenario().description:
+        text += f"\n{sc.description}"
+    return text
 
 
 def _fmt(value) -> str:

@@ -55,7 +55,7 @@ def _figure(signal: str, unit: str, series, subtitle: str):
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best")
     fig.text(0.01, 0.01, subtitle, ha="left", va="bottom", fontsize=7, color="0.35")
-    fig.tight_layout(rect=(0.0, 0.07 if subtitle else 0.0, 1.0, 1.0))
+    fig.tight_layout(rect=(0.0, 0.035 * (subtitle.count("\n") + 1) if subtitle else 0.0, 1.0, 1.0))
     return fig
 
 
