@@ -7,8 +7,13 @@ output folder: ``<controller>.csv`` logs, ``metrics.json``, ``scenario.yaml``
 (the scenario actually run) and ``q1.png``, ``q1dot.png``, ``q2.png``,
 ``q2dot.png``, ``u.png``.
 
+``--scenario NAME`` runs a shipped scenario (``--list-scenarios`` lists them:
+encoders with a Kalman filter, a torque limit, a push, model error, all of it);
+when a Kalman filter runs, the CSVs gain the estimate's columns.
+
 Exit status: 0 on success, 2 for bad input (one line on stderr naming the bad
-value; nothing written), 1 if a run fails (nothing half-written).
+value; nothing written), 1 if a run fails (nothing half-written). A run in which
+the acrobot falls is a result (``success`` false in metrics.json), not a failure.
 """
 
 from __future__ import annotations
@@ -172,6 +177,13 @@ def _subtitle(comparison: Comparison) -> str:
     return text
 
 
+def _balanced_text(metrics: dict) -> str:
+    if metrics["success"]:
+        return "yes"
+    stopped = metrics.get("stopped_at_s")
+    return "NO" if stopped is None else f"NO, stopped {stopped:.2f} s"
+
+
 def _fmt(value) -> str:
     if value is None:
         return "not settled"
@@ -240,7 +252,7 @@ def format_report(comparison: Comparison) -> str:
             f"balanced (|q| <= {SUCCESS_BAND_RAD:g} rad, last {SUCCESS_WINDOW_S:g} s)",
             "-",
             "-",
-            *["yes" if comparison.metrics[n]["success"] else "NO" for n in names],
+            *[_balanced_text(comparison.metrics[n]) for n in names],
         ]
     )
     if any("estimation_rms" in comparison.metrics[n] for n in names):
@@ -308,7 +320,8 @@ def build_parser() -> argparse.ArgumentParser:
             "torque in N*m."
         ),
         epilog=(
-            "Writes into --out: <controller>.csv (t,q1,q1dot,q2,q2dot,u), metrics.json, scenario.yaml "
+            "Writes into --out: <controller>.csv (t,q1,q1dot,q2,q2dot,u, plus q1_hat..q2dot_hat when a Kalman "
+            "filter runs), metrics.json (incl. success, torque_limit_fraction, estimation_rms), scenario.yaml "
             "(the scenario actually run), q1.png, q1dot.png, q2.png, q2dot.png, u.png. "
             "Exit status 2 for bad input (nothing written), 1 if a run fails."
         ),

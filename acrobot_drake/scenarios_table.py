@@ -17,6 +17,7 @@ from pathlib import Path
 from acrobot_drake.compare import Comparison, _OneLineParser, run_comparison, write_results
 from acrobot_drake.metrics import SUCCESS_BAND_RAD, SUCCESS_WINDOW_S
 from acrobot_drake.scenario import ScenarioError, load_scenario, named_scenarios
+from acrobot_drake.simulate import RUNAWAY_SPEED
 from acrobot_drake.state import PUBLIC_STATE_NAMES
 
 DEFAULT_OUT = Path("results") / "scenarios"
@@ -36,7 +37,8 @@ def format_table(comparisons: dict[str, Comparison]) -> str:
     """One Markdown row per (scenario, controller)."""
     lines = [
         f"Balanced: |q1|, |q2| <= {SUCCESS_BAND_RAD:g} rad over the last {SUCCESS_WINDOW_S:g} s. "
-        "At limit: share of steps with |u| at the torque limit. RMS: x - x̂ over the run, where a Kalman filter ran.",
+        "At limit: share of steps with |u| at the torque limit. RMS: x - x̂ over the run, where a Kalman filter ran. "
+        f"A run is stopped when a joint exceeds {RUNAWAY_SPEED:g} rad/s.",
         "",
         "| scenario | controller | balanced | max \\|u\\| (N·m) | at limit (%) | cost Σ xᵀQx + R u² | ‖x(T)‖ "
         "| fallbacks | " + " | ".join(f"RMS {s} − est." for s in PUBLIC_STATE_NAMES) + " |",
@@ -48,7 +50,7 @@ def format_table(comparisons: dict[str, Comparison]) -> str:
             cells = [
                 f"`{scenario_name}`",
                 f"`{controller}`",
-                _cell(m["success"]),
+                _cell(m["success"]) if m.get("stopped_at_s") is None else f"**no** (stopped {m['stopped_at_s']:.2f} s)",
                 _cell(m["max_abs_u"]),
                 f"{100 * m['torque_limit_fraction']:.1f}",
                 _cell(m["cost"]),

@@ -284,6 +284,9 @@ def simulate(
 ) -> Trajectory:
     """Runs one controller on the nonlinear plant from the scenario's x0.
 
+    The scenario's encoders, filter, motor, delays and disturbances are wired by
+    :func:`add_closed_loop`; its model error is applied to the plant's context here.
+
     Args:
         scenario: a validated scenario.
         controller: a fresh controller of that scenario

@@ -148,10 +148,9 @@ def test_push_mpc_recovers_where_saturated_lqr_falls():
     assert np.abs(lqr.u - mpc.u).max() > 1.0
 
 
-def test_a_push_that_throws_the_acrobot_is_reported_as_failed(design):
+def test_a_push_that_throws_the_acrobot_is_reported_as_failed():
     # No torque limit and a 0.2 s, 40 N*m push on link 2: the LQR loses the
-    # acrobot and chases it with ever larger torques; the run is stopped at
-    # the runaway speed and reported, never raised.
+    # acrobot; the run is reported as a failure, never raised.
     sc = dataclasses.replace(
         load_scenario("paper"),
         x0=[0.0, 0.0, 0.0, 0.0],
@@ -159,8 +158,27 @@ def test_a_push_that_throws_the_acrobot_is_reported_as_failed(design):
         disturbances=DisturbanceConfig(pulses=[TorquePulse(link=2, start=0.5, duration=0.2, torque=40.0)]),
     )
     m = run_comparison(scenario=sc).metrics["lqr"]
+    assert m["success"] is False and m["stopped_at_s"] is None
+
+
+def test_a_runaway_is_stopped_and_reported(design):
+    # Link 2's centre of mass 10% nearer the elbow than the model: the
+    # unlimited LQR destabilises the plant and chases it with torques of
+    # ~1000 N*m. The run stops once a joint exceeds RUNAWAY_SPEED (measured:
+    # at 1.38 s), keeps the steps completed, and reports failure.
+    from acrobot_drake.simulate import RUNAWAY_SPEED
+
+    sc = dataclasses.replace(
+        load_scenario("paper"), controllers=["lqr"], model_error=ModelErrorConfig(com_scale=[1.0, 0.9])
+    )
+    comparison = run_comparison(scenario=sc)
+    tr, m = comparison.trajectories["lqr"], comparison.metrics["lqr"]
     assert m["success"] is False
-    assert m["stopped_at_s"] is None or 0.5 < m["stopped_at_s"] <= sc.duration
+    assert m["stopped_at_s"] is not None and tr.t[-1] <= m["stopped_at_s"] < sc.duration
+    # One row per period completed before the stop (the stop falls between samples).
+    assert tr.t.size == int(np.floor(m["stopped_at_s"] / sc.dt))
+    assert np.abs(tr.x_final[[1, 3]]).max() <= 2 * RUNAWAY_SPEED  # stopped soon after crossing it
+    assert np.abs(tr.x[:, [1, 3]]).max() <= RUNAWAY_SPEED  # every logged step was before the stop
 
 
 @pytest.mark.parametrize("link, expected", [(1, [1.0, 0.0]), (2, [1.0, 1.0])])

@@ -151,13 +151,16 @@ def test_validate_names_the_bad_new_field(scenario, fragment):
         validate(scenario)
 
 
-def test_every_shipped_scenario_loads_validates_and_describes_itself():
+def test_every_shipped_scenario_loads_validates_describes_itself_and_round_trips(tmp_path):
     shipped = named_scenarios()
     assert {"paper", "encoders", "torque-limited", "push", "model-error", "realistic"} <= set(shipped)
     for name, path in shipped.items():
         sc = validate(load_scenario(path))
         assert sc.name == name, f"{path}: name {sc.name!r} differs from the file name"
         assert sc.description and sc.description != Scenario().description or name == "paper", name
+        # written next to the results, it loads back as the same run (pulses included)
+        (tmp_path / f"{name}.yaml").write_text(dump_scenario(sc))
+        assert load_scenario(tmp_path / f"{name}.yaml") == sc, name
 
 
 def test_unknown_nested_key_in_new_sections_is_an_error(tmp_path):
