@@ -194,8 +194,9 @@ def format_report(comparison: Comparison) -> str:
         f"closed-loop spectral radius {design.spectral_radius(design.K):.4f}."
     )
     lines.append(
-        f"  mpc: horizon {sc.mpc.horizon}, terminal cost {sc.mpc.terminal_cost}, solver {sc.mpc.solver}, "
-        f"|u| <= torque limit as a constraint."
+        f"  mpc: horizon {sc.mpc.horizon}, terminal cost {sc.mpc.terminal_cost}, formulation {sc.mpc.formulation}"
+        + (f" (solver {sc.mpc.solver})" if sc.mpc.formulation != "active_set" else "")
+        + ", |u| <= torque limit as a constraint."
     )
     if "mpc_paper" in names:
         cfg = sc.mpc_paper

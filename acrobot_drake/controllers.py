@@ -120,6 +120,7 @@ def _make_mpc(*, design: Design, scenario: Scenario) -> DiscreteController:
         horizon=cfg.horizon,
         terminal_cost=cfg.terminal_cost,
         solver=cfg.solver,
+        formulation=cfg.formulation,
     )
 
 
@@ -149,7 +150,8 @@ FACTORIES: dict[str, Callable[..., DiscreteController]] = {
 #: One line per controller, for --help and the README.
 DESCRIPTIONS: dict[str, str] = {
     "lqr": "discrete LQR u = -K x (Drake's DiscreteTimeLinearQuadraticRegulator), clipped to the torque limit",
-    "mpc": "MathematicalProgram MPC: sparse (x, u) QP, DARE terminal cost, |u| <= torque limit, pinned solver",
+    "mpc": "MathematicalProgram MPC: DARE terminal cost, |u| <= torque limit as a constraint, exact active-set "
+    "solve in pre-stabilised variables (or the sparse (x, u) program, mpc.formulation)",
     "mpc_paper": "the paper's MPC: condensed F, G, C = I, no terminal cost, Newton-Raphson, weight W",
     "passive": "u = 0 (no control): the acrobot falls; energy is conserved",
 }

@@ -7,23 +7,43 @@ The QP over the horizon N (public order, x in rad and rad/s, u in N*m)::
                |u_k| <= torque_limit
 
 with P the DARE solution S (``terminal_cost="dare"``) or Q (``"none"``, so x_N is
-weighted like every other stage). The (x, u) "sparse" form is kept on purpose:
-FINDINGS.md measured that the condensed (U only) form has cond(H) ~ 6e10 at
-N = 200, and OSQP, Clarabel and SCS then return wrong inputs while reporting
-success.
+weighted like every other stage). Three formulations of this one QP:
 
-The program is built once. Each step only changes the right-hand side of the
-first dynamics constraint, ``x_1 - Bd u_0 = Ad x_0``, through ``set_bounds``; the
-solver (pinned, never ``Solve()``'s pick) re-parses it. A solve whose own status
-is not "solved" (not only ``is_success()``, which is true for OSQP's
-SOLVED_INACCURATE and Clarabel's AlmostSolved) is rejected, and the controller
-falls back to saturated LQR for that step.
+``active_set`` (the default, :class:`ActiveSetMpcProblem`)
+    Exact and fast; see its docstring. Pre-stabilised condensed variables
+    v_k = u_k + K x_k make the Hessian a multiple of the identity; an active-set
+    loop solves, at each iteration, the MathematicalProgram restricted to the
+    working set of saturated steps (equality constraints only, Drake's
+    equality-constrained QP solver), and stops when the KKT conditions of the
+    full QP hold. Needs ``terminal_cost="dare"``.
+``sparse`` (:class:`MpcProblem`, the Drake baseline)
+    States and inputs as decision variables, built once; each step changes only
+    the right-hand side of the first dynamics constraint (``set_bounds``) and
+    the pinned solver (Clarabel by default) re-parses and solves it.
+``naive`` (:class:`NaiveMpcProblem`)
+    The sparse program rebuilt from scratch at every step (for the benchmark).
+
+FINDINGS.md measured that the plain condensed (U only) form has cond(H) ~ 6e10
+at N = 200, and OSQP, Clarabel and SCS then return wrong inputs while reporting
+success; none of the three formulations here is that one.
+
+A solve whose own status is not "solved" (not only ``is_success()``, which is
+true for OSQP's SOLVED_INACCURATE and Clarabel's AlmostSolved) is rejected, and
+the controller falls back to saturated LQR for that step.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from pydrake.solvers import ClarabelSolver, MathematicalProgram, OsqpSolver, ScsSolver
+from pydrake.solvers import (
+    ChooseBestSolver,
+    ClarabelSolver,
+    MakeSolver,
+    MathematicalProgram,
+    OsqpSolver,
+    ScsSolver,
+    SolverOptions,
+)
 
 from acrobot_drake.controllers import DiscreteController
 from acrobot_drake.lqr import Design
@@ -49,33 +69,69 @@ def solve_status_ok(solver_name: str, result) -> tuple[bool, str]:
     raise ValueError(f"unknown solver {solver_name!r}")
 
 
+#: The formulations :func:`make_mpc_problem` builds, by name.
+FORMULATIONS: tuple[str, ...] = ("active_set", "sparse", "naive")
+
+#: Clarabel settings of the reference solve: gap and feasibility tolerances
+#: 1e-12 instead of the default 1e-8.
+_TIGHT_CLARABEL = ("tol_gap_abs", "tol_gap_rel", "tol_feas", "tol_ktratio")
+
+
+def _check_common(horizon: int, terminal_cost: str, solver: str) -> None:
+    if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
+        raise ValueError(f"horizon must be an integer >= 1, got {horizon!r}")
+    if terminal_cost not in ("dare", "none"):
+        raise ValueError(f"terminal_cost must be 'dare' or 'none', got {terminal_cost!r}")
+    if solver not in _SOLVERS:
+        raise ValueError(f"solver must be one of {', '.join(_SOLVERS)}, got {solver!r}")
+
+
 class MpcProblem:
     """The sparse MPC QP, built once and re-solved for each initial state.
 
     Decision variables: ``u`` (N,) and ``x`` (N, 4) holding x_1 .. x_N.
     """
 
-    def __init__(self, *, design: Design, horizon: int, terminal_cost: str = "dare", solver: str = "clarabel"):
+    def __init__(
+        self,
+        *,
+        design: Design,
+        horizon: int,
+        terminal_cost: str = "dare",
+        solver: str = "clarabel",
+        tight: bool = False,
+    ):
         """
         Args:
             design: linear model, Q, R, the DARE solution and the torque limit.
             horizon: N >= 1 steps.
             terminal_cost: "dare" (x_N weighted by S) or "none" (by Q).
             solver: "clarabel", "osqp" or "scs".
+            tight: Clarabel with 1e-12 tolerances (the benchmark's and tests'
+                reference solve), instead of its defaults.
         """
-        if horizon < 1:
-            raise ValueError(f"horizon must be >= 1, got {horizon!r}")
-        if terminal_cost not in ("dare", "none"):
-            raise ValueError(f"terminal_cost must be 'dare' or 'none', got {terminal_cost!r}")
-        if solver not in _SOLVERS:
-            raise ValueError(f"solver must be one of {', '.join(_SOLVERS)}, got {solver!r}")
-        Ad, Bd = design.model.Ad, design.model.Bd
-        n = Ad.shape[0]
-        self.horizon = N = int(horizon)
+        _check_common(horizon, terminal_cost, solver)
+        self.horizon = int(horizon)
         self.solver_name = solver
         self._solver = _SOLVERS[solver]()
         if not self._solver.available():
             raise RuntimeError(f"solver {solver!r} is not available in this Drake build")
+        self._options = None
+        if tight:
+            if solver != "clarabel":
+                raise ValueError("tight=True is the Clarabel reference solve; use solver='clarabel'")
+            self._options = SolverOptions()
+            for name in _TIGHT_CLARABEL:
+                self._options.SetOption(self._solver.solver_id(), name, 1e-12)
+        self._design = design
+        self._terminal_cost = terminal_cost
+        self._build()
+        self.last_status = ""
+
+    def _build(self) -> None:
+        design, N = self._design, self.horizon
+        Ad, Bd = design.model.Ad, design.model.Bd
+        n = Ad.shape[0]
         self._Ad = Ad
         prog = MathematicalProgram()
         self._u = prog.NewContinuousVariables(N, "u")
@@ -91,7 +147,7 @@ class MpcProblem:
                 np.concatenate([self._x[k], self._x[k - 1], [self._u[k]]]),
             )
         Q = design.Q
-        terminal = design.S if terminal_cost == "dare" else Q
+        terminal = design.S if self._terminal_cost == "dare" else Q
         for k in range(N - 1):
             prog.AddQuadraticCost(2.0 * Q, np.zeros(n), self._x[k], is_convex=True)
         prog.AddQuadraticCost(2.0 * terminal, np.zeros(n), self._x[N - 1], is_convex=True)
@@ -100,7 +156,6 @@ class MpcProblem:
         if np.isfinite(limit):
             prog.AddBoundingBoxConstraint(-limit, limit, self._u)
         self._prog = prog
-        self.last_status = ""
 
     def solve(self, x0: np.ndarray) -> np.ndarray | None:
         """Solves from the public state x0 (4,).
@@ -111,11 +166,223 @@ class MpcProblem:
         """
         rhs = self._Ad @ np.asarray(x0, dtype=float)
         self._initial.evaluator().set_bounds(rhs, rhs)
-        result = self._solver.Solve(self._prog)
+        result = self._solver.Solve(self._prog, None, self._options)
         ok, self.last_status = solve_status_ok(self.solver_name, result)
         if not ok:
             return None
         return np.asarray(result.GetSolution(self._u), dtype=float)
+
+
+class NaiveMpcProblem(MpcProblem):
+    """The sparse QP of :class:`MpcProblem`, rebuilt from scratch at every solve.
+
+    What a first implementation usually does; kept for the benchmark, which
+    shows what building the program once saves.
+    """
+
+    def solve(self, x0: np.ndarray) -> np.ndarray | None:
+        self._build()
+        return super().solve(x0)
+
+
+def _equality_qp_solver():
+    """Drake's equality-constrained QP solver (closed-form KKT solve).
+
+    pydrake does not bind its class, so it is made from its id, which
+    ``ChooseBestSolver`` returns for a program with a convex quadratic cost and
+    linear equality constraints only.
+    """
+    prog = MathematicalProgram()
+    v = prog.NewContinuousVariables(1)
+    prog.AddQuadraticCost(np.eye(1), np.zeros(1), v, is_convex=True)
+    prog.AddLinearEqualityConstraint(np.ones((1, 1)), [0.0], v)
+    return MakeSolver(ChooseBestSolver(prog))
+
+
+class ActiveSetMpcProblem:
+    """The same QP, exactly, in pre-stabilised variables, solved by an active set.
+
+    **Reformulation.** With (K, S) the DLQR gain and DARE solution and
+    v_k = u_k + K x_k, the dynamics become x_{k+1} = (Ad - Bd K) x_k + Bd v_k
+    and, for every input sequence (completing the square with the DARE),
+
+        sum_{k<N} (x_k^T Q x_k + R u_k^2) + x_N^T S x_N
+            = x_0^T S x_0 + (R + Bd^T S Bd) sum_{k<N} v_k^2,
+
+    so minimising the MPC cost is minimising ||v||^2: a Hessian proportional
+    to the identity, whatever cond(S) (~3e5 here). The inputs are
+    u = f(x0) + L v, with f_k = -K (Ad - Bd K)^k x0 the LQR plan and L unit
+    lower-triangular (L[k, j] = -K (Ad - Bd K)^(k-1-j) Bd), and the torque limit
+    is -u_max <= f + L v <= u_max. The map v -> u is a bijection, so this QP
+    and the sparse one have the same minimiser.
+
+    **Which variables the limit binds on.** Only the saturated steps matter:
+    if the working set W of steps held at +-u_max is the optimal active set,
+    then v_j = 0 beyond its last index, and v is the solution of the
+    equality-constrained QP min ||v||^2 s.t. (f + L v)_i = s_i u_max, i in W.
+    Each iteration builds that small MathematicalProgram (variables v_0 ..
+    v_max(W) only) and solves it with Drake's equality-constrained QP solver
+    (one KKT solve), then checks the full QP's KKT conditions: every step's
+    |u_k| <= u_max (primal) and every multiplier of the right sign (dual).
+    Violated steps join W, wrong-signed ones leave it (a primal-dual active-set
+    step), until both hold: then the solution is the QP's optimum, not an
+    approximation. W starts from the previous step's, shifted by one sample (a
+    warm start), or from the steps where the LQR plan f exceeds the limit.
+
+    With no active limit (W empty) the program has no constraint and its
+    solution v = 0 is the LQR plan. If the loop revisits a working set or runs
+    past ``max_iterations``, the sparse program (Clarabel, tight tolerances)
+    solves this step instead; ``safeguard_solves`` counts those.
+
+    Attributes:
+        last_iterations: active-set iterations (programs solved) of the last
+            solve. safeguard_solves: solves handed to the sparse program.
+        last_status: "Solved", or why the last solve failed.
+    """
+
+    def __init__(self, *, design: Design, horizon: int, max_iterations: int = 50):
+        """
+        Args:
+            design: linear model, Q, R, DLQR (K, S) and torque limit.
+            horizon: N >= 1 steps.
+            max_iterations: active-set iterations before the safeguard solve.
+        """
+        _check_common(horizon, "dare", "clarabel")
+        N = self.horizon = int(horizon)
+        Ad, Bd, K, S = design.model.Ad, design.model.Bd, design.K, design.S
+        closed = Ad - Bd @ K
+        F = np.empty((N, Ad.shape[0]))  # row k: -K (Ad - Bd K)^k
+        h = np.empty(N)  # h_m = K (Ad - Bd K)^m Bd
+        power = np.eye(Ad.shape[0])
+        for k in range(N):
+            F[k] = -(K @ power)[0]
+            h[k] = (K @ power @ Bd)[0, 0]
+            power = closed @ power
+        L = np.eye(N)
+        for k in range(1, N):
+            L[k, :k] = -h[k - 1 :: -1]
+        self._F, self._L = F, L
+        self._weight = float(design.R[0, 0] + (Bd.T @ S @ Bd)[0, 0])  # R + Bd^T S Bd, 1/(N*m)^2
+        self._limit = float(design.torque_limit)
+        self._design = design
+        self._solver = _equality_qp_solver()
+        self._max_iterations = int(max_iterations)
+        self._safeguard: MpcProblem | None = None
+        self._working: dict[int, float] = {}  # step -> +1 (at +u_max) or -1 (at -u_max)
+        self.last_iterations = 0
+        self.safeguard_solves = 0
+        self.last_status = ""
+
+    def reset(self) -> None:
+        """Forgets the warm start (the next solve starts cold)."""
+        self._working = {}
+
+    def solve(self, x0: np.ndarray) -> np.ndarray | None:
+        """Solves from the public state x0 (4,).
+
+        Returns:
+            The optimal input sequence U (N,) in N*m, or None if even the
+            safeguard solve failed (``last_status`` says why).
+        """
+        x0 = np.asarray(x0, dtype=float)
+        f = self._F @ x0  # the LQR plan, N*m
+        limit = self._limit
+        if not np.isfinite(limit):
+            self.last_iterations = 1
+            return self._solve_working_set(f, {})[0]
+        # Tolerances: a step counts as over the limit beyond 1e-9 relative
+        # (well above the KKT solve's rounding, ~1e-13 relative here).
+        primal_tol = 1e-9 * max(1.0, limit)
+        working = {i - 1: s for i, s in self._working.items() if i >= 1}
+        if not working:
+            working = {int(i): float(np.sign(f[i])) for i in np.flatnonzero(np.abs(f) > limit + primal_tol)}
+        seen = set()
+        for iteration in range(1, self._max_iterations + 1):
+            key = frozenset(working.items())
+            if key in seen:
+                break
+            seen.add(key)
+            u, duals = self._solve_working_set(f, working)
+            if u is None:
+                break
+            changed = False
+            # Dual feasibility: a step held at +u_max must have a shadow price
+            # d(cost)/d(bound) <= 0 (relaxing the bound would not lower the
+            # cost otherwise), at -u_max >= 0; those that fail leave W.
+            if duals:
+                dual_tol = 1e-9 * max(1.0, max(abs(d) for d in duals.values()))
+                for i, d in duals.items():
+                    if d * working[i] > dual_tol:
+                        del working[i]
+                        changed = True
+            # Primal feasibility: every step over the limit joins W.
+            for i in np.flatnonzero(np.abs(u) > limit + primal_tol):
+                if int(i) not in working:
+                    working[int(i)] = float(np.sign(u[i]))
+                    changed = True
+            if not changed:
+                self._working = working
+                self.last_iterations = iteration
+                self.last_status = "Solved"
+                return u
+        return self._safeguard_solve(x0)
+
+    def _solve_working_set(self, f: np.ndarray, working: dict[int, float]):
+        """min ||v||^2 s.t. (f + L v)_i = s_i u_max for i in W, as a MathematicalProgram.
+
+        Returns:
+            (u, duals): the inputs f + L v (N,), and step -> the constraint's
+            dual (shadow price); (None, None) if the solver fails.
+        """
+        steps = np.array(sorted(working), dtype=int)
+        m = int(steps[-1]) + 1 if steps.size else 1  # v_j = 0 beyond the last step of W
+        prog = MathematicalProgram()
+        v = prog.NewContinuousVariables(m, "v")
+        prog.AddQuadraticCost(2.0 * self._weight * np.eye(m), np.zeros(m), v, is_convex=True)
+        binding = None
+        if steps.size:
+            signs = np.array([working[i] for i in steps])
+            binding = prog.AddLinearEqualityConstraint(self._L[steps, :m], signs * self._limit - f[steps], v)
+        result = self._solver.Solve(prog)
+        if not result.is_success():
+            self.last_status = f"equality-constrained QP: {result.get_solution_result()}"
+            return None, None
+        u = f + self._L[:, :m] @ result.GetSolution(v)
+        duals = {}
+        if binding is not None:
+            duals = dict(zip(steps.tolist(), np.asarray(result.GetDualSolution(binding), dtype=float), strict=True))
+        return u, duals
+
+    def _safeguard_solve(self, x0: np.ndarray) -> np.ndarray | None:
+        if self._safeguard is None:
+            self._safeguard = MpcProblem(design=self._design, horizon=self.horizon, solver="clarabel", tight=True)
+        self.safeguard_solves += 1
+        self._working = {}
+        U = self._safeguard.solve(x0)
+        self.last_status = f"safeguard: {self._safeguard.last_status}"
+        self.last_iterations = self._max_iterations
+        return U
+
+
+def make_mpc_problem(*, design: Design, horizon: int, terminal_cost: str, solver: str, formulation: str):
+    """Builds the named formulation of the MPC QP (all have ``solve(x0) -> U | None``).
+
+    Raises:
+        ValueError: unknown formulation, or ``active_set`` without the DARE
+            terminal cost its reformulation rests on.
+    """
+    if formulation == "active_set":
+        if terminal_cost != "dare":
+            raise ValueError(
+                "mpc.formulation 'active_set' needs mpc.terminal_cost 'dare' (its cost identity uses the DARE "
+                f"solution), got {terminal_cost!r}; use formulation 'sparse'"
+            )
+        return ActiveSetMpcProblem(design=design, horizon=horizon)
+    if formulation == "sparse":
+        return MpcProblem(design=design, horizon=horizon, terminal_cost=terminal_cost, solver=solver)
+    if formulation == "naive":
+        return NaiveMpcProblem(design=design, horizon=horizon, terminal_cost=terminal_cost, solver=solver)
+    raise ValueError(f"mpc.formulation must be one of {', '.join(FORMULATIONS)}, got {formulation!r}")
 
 
 class MpcController(DiscreteController):
@@ -126,12 +393,23 @@ class MpcController(DiscreteController):
 
     solves_optimisation = True
 
-    def __init__(self, *, design: Design, dt: float, horizon: int, terminal_cost: str, solver: str):
+    def __init__(
+        self,
+        *,
+        design: Design,
+        dt: float,
+        horizon: int,
+        terminal_cost: str,
+        solver: str,
+        formulation: str = "active_set",
+    ):
         super().__init__(design=design, dt=dt)
-        self._problem = MpcProblem(design=design, horizon=horizon, terminal_cost=terminal_cost, solver=solver)
+        self._problem = make_mpc_problem(
+            design=design, horizon=horizon, terminal_cost=terminal_cost, solver=solver, formulation=formulation
+        )
 
     @property
-    def problem(self) -> MpcProblem:
+    def problem(self):
         return self._problem
 
     def _compute(self, context, x, discrete_state) -> float | None:

@@ -22,6 +22,8 @@ CONTROLLER_NAMES: tuple[str, ...] = ("lqr", "mpc", "mpc_paper", "passive")
 TERMINAL_COSTS: tuple[str, ...] = ("dare", "none")
 #: Solvers the MathematicalProgram MPC can be pinned to.
 MPC_SOLVERS: tuple[str, ...] = ("clarabel", "osqp", "scs")
+#: Formulations of the MathematicalProgram MPC (``acrobot_drake.mpc``).
+MPC_FORMULATIONS: tuple[str, ...] = ("active_set", "sparse", "naive")
 
 
 class ScenarioError(ValueError):
@@ -30,19 +32,25 @@ class ScenarioError(ValueError):
 
 @dataclasses.dataclass
 class MpcConfig:
-    """The MathematicalProgram MPC (``mpc``): sparse (x, u) QP, built once.
+    """The MathematicalProgram MPC (``mpc``): one QP, three exact formulations.
 
     Attributes:
         horizon: prediction horizon N, in control steps (N * dt seconds).
         terminal_cost: ``"dare"`` weights x_N by the discrete Riccati solution S
             (then, with no active constraint, MPC equals the LQR exactly);
             ``"none"`` leaves x_N unweighted beyond Q.
-        solver: the QP solver, pinned explicitly (never ``Solve()``'s choice).
+        solver: the QP solver of the ``sparse`` and ``naive`` formulations,
+            pinned explicitly (never ``Solve()``'s choice).
+        formulation: ``"active_set"`` (pre-stabilised variables, an active set
+            of equality-constrained programs; needs terminal_cost ``"dare"``),
+            ``"sparse"`` ((x, u) program built once) or ``"naive"`` (rebuilt
+            every step). All three solve the same QP; see ``acrobot_drake.mpc``.
     """
 
     horizon: int = 200
     terminal_cost: str = "dare"
     solver: str = "clarabel"
+    formulation: str = "active_set"
 
 
 @dataclasses.dataclass
@@ -239,6 +247,15 @@ def validate(scenario: Scenario) -> Scenario:
         )
     if scenario.mpc.solver not in MPC_SOLVERS:
         raise ScenarioError(f"mpc.solver must be one of {', '.join(MPC_SOLVERS)}, got {scenario.mpc.solver!r}")
+    if scenario.mpc.formulation not in MPC_FORMULATIONS:
+        raise ScenarioError(
+            f"mpc.formulation must be one of {', '.join(MPC_FORMULATIONS)}, got {scenario.mpc.formulation!r}"
+        )
+    if scenario.mpc.formulation == "active_set" and scenario.mpc.terminal_cost != "dare":
+        raise ScenarioError(
+            "mpc.formulation 'active_set' needs mpc.terminal_cost 'dare' (its cost identity uses the DARE "
+            f"solution), got {scenario.mpc.terminal_cost!r}; use formulation 'sparse'"
+        )
     _check_finite_positive(scenario.mpc_paper.W, "mpc_paper.W")
     _check_finite_positive(scenario.mpc_paper.newton_tolerance, "mpc_paper.newton_tolerance")
     iters = scenario.mpc_paper.newton_max_iterations

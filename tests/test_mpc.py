@@ -97,9 +97,12 @@ def test_torque_limited_mpc_never_exceeds_the_limit_and_beats_clipped_lqr(design
 
 def test_mpc_controller_falls_back_to_saturated_lqr_when_the_solve_fails(design, scenario):
     # Far from upright (q1 = 1 rad) the linear prediction grows by ~e^12 over the
-    # 2 s horizon and Clarabel reports the QP infeasible: the controller must
-    # apply clip(-K x) and raise its fallback flag, not crash or use garbage.
-    sc = dataclasses.replace(scenario, torque_limit=5.0)
+    # 2 s horizon and Clarabel reports the sparse QP infeasible: the controller
+    # must apply clip(-K x) and raise its fallback flag, not crash or use garbage.
+    # (The active-set formulation solves this state; tests/test_mpc_formulations.py.)
+    sc = dataclasses.replace(
+        scenario, torque_limit=5.0, mpc=dataclasses.replace(scenario.mpc, formulation="sparse")
+    )
     limited = dataclasses.replace(design, torque_limit=5.0)
     controller = make_controller("mpc", design=limited, scenario=sc)
     x = np.array([1.0, 0.0, 0.0, 0.0])

@@ -21,6 +21,8 @@ mpc:
   horizon: 200
   terminal_cost: dare
   solver: clarabel
+  # Exact and fast; 'sparse' is the (x, u) program, 'naive' rebuilds it.
+  formulation: active_set
 mpc_paper:
   horizon: 200
   # W = R = 1 (the paper's "same parameters") is unstable on these parameters;
