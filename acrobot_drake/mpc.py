@@ -185,6 +185,76 @@ class NaiveMpcProblem(MpcProblem):
         return super().solve(x0)
 
 
+class ReferenceMpcProblem:
+    """The reference solve of the sparse QP, for the benchmark and the tests.
+
+    Clarabel at 1e-12 tolerances on the sparse (x, u) program still leaves
+    ~1e-6 N*m in a plan whose constraint is barely active. So its active set
+    (steps within 1e-5 N*m of the limit) is then polished: the (x, u) program
+    with those inputs fixed at the limit is an equality-constrained QP, solved
+    exactly by a sparse LU of its KKT matrix (SciPy, independent of Drake and
+    of the pre-stabilised variables), and kept only if it satisfies the full
+    QP's KKT conditions (every |u_k| <= limit, every fixed step's multiplier
+    of the right sign). Otherwise Clarabel's plan is returned as it is;
+    ``last_polished`` says which.
+    """
+
+    def __init__(self, *, design: Design, horizon: int, terminal_cost: str = "dare"):
+        import scipy.sparse as sp
+
+        self._clarabel = MpcProblem(design=design, horizon=horizon, terminal_cost=terminal_cost, tight=True)
+        N, n = int(horizon), design.model.Ad.shape[0]
+        Ad, Bd, Q = design.model.Ad, design.model.Bd, design.Q
+        terminal = design.S if terminal_cost == "dare" else Q
+        self._N, self._n, self._Ad = N, n, Ad
+        self._limit = float(design.torque_limit)
+        # z = [x_1 .. x_N, u_0 .. u_{N-1}]; cost z^T H z / 2 with H = 2 blockdiag(Q.., P, R I).
+        self._H = sp.block_diag([2.0 * Q] * (N - 1) + [2.0 * terminal, 2.0 * float(design.R[0, 0]) * sp.eye(N)])
+        rows = []
+        for k in range(N):  # x_{k+1} - Ad x_k - Bd u_k = (Ad x0 if k == 0)
+            block_x = sp.lil_matrix((n, N * n))
+            block_x[:, k * n : (k + 1) * n] = np.eye(n)
+            if k > 0:
+                block_x[:, (k - 1) * n : k * n] = -Ad
+            block_u = sp.lil_matrix((n, N))
+            block_u[:, k] = -Bd
+            rows.append(sp.hstack([block_x, block_u]))
+        self._dynamics = sp.vstack(rows).tocsr()
+        self.last_polished = False
+        self.last_status = ""
+
+    def solve(self, x0: np.ndarray) -> np.ndarray | None:
+        import scipy.sparse as sp
+        from scipy.sparse.linalg import spsolve
+
+        x0 = np.asarray(x0, dtype=float)
+        U = self._clarabel.solve(x0)
+        self.last_status = self._clarabel.last_status
+        self.last_polished = False
+        if U is None or not np.isfinite(self._limit):
+            return U
+        N, n, limit = self._N, self._n, self._limit
+        fixed = np.flatnonzero(np.abs(U) >= limit - 1e-5)
+        signs = np.sign(U[fixed])
+        fix = sp.csr_matrix(
+            (np.ones(fixed.size), (np.arange(fixed.size), N * n + fixed)), shape=(fixed.size, N * n + N)
+        )
+        A = sp.vstack([self._dynamics, fix]).tocsc()
+        b = np.concatenate([self._Ad @ x0, np.zeros(n * (N - 1)), signs * limit])
+        kkt = sp.bmat([[self._H, A.T], [A, None]]).tocsc()
+        solution = spsolve(kkt, np.concatenate([np.zeros(N * n + N), b]))
+        z, multipliers = solution[: N * n + N], solution[N * n + N :]
+        polished = z[N * n :]
+        # Stationarity H z + A^T nu = 0: a step fixed at +limit needs nu >= 0
+        # (its bound pushes u down), at -limit nu <= 0.
+        nu = multipliers[n * N :]
+        tol = 1e-9 * max(1.0, float(np.abs(nu).max()) if nu.size else 1.0)
+        if np.all(np.isfinite(polished)) and np.abs(polished).max() <= limit + 1e-9 and np.all(nu * signs >= -tol):
+            self.last_polished = True
+            return polished
+        return U
+
+
 def _equality_qp_solver():
     """Drake's equality-constrained QP solver (closed-form KKT solve).
 
@@ -224,15 +294,23 @@ class ActiveSetMpcProblem:
     v_max(W) only) and solves it with Drake's equality-constrained QP solver
     (one KKT solve), then checks the full QP's KKT conditions: every step's
     |u_k| <= u_max (primal) and every multiplier of the right sign (dual).
-    Violated steps join W, wrong-signed ones leave it (a primal-dual active-set
-    step), until both hold: then the solution is the QP's optimum, not an
-    approximation. W starts from the previous step's, shifted by one sample (a
-    warm start), or from the steps where the LQR plan f exceeds the limit.
+    Only when both hold is a plan returned: it is the QP's optimum, not an
+    approximation.
+
+    Two active-set methods move W. First primal-dual steps (violated steps
+    join, wrong-signed ones leave, all at once), from the previous step's W
+    shifted by one sample (a warm start) or from the steps where the LQR plan
+    f exceeds the limit: usually one program per control step. They can
+    cycle, so after ``primal_dual_iterations`` or a repeated W the primal
+    active-set method takes over from the clipped last plan: one step joins
+    or leaves per iteration, the cost never rises, and it terminates. Only if
+    that too is capped, or a working set spans so much of the horizon that
+    the equality-constrained solve comes back inexact (checked), does the
+    reference solve (:class:`ReferenceMpcProblem`, ~10 ms) answer the step;
+    ``safeguard_solves`` counts those.
 
     With no active limit (W empty) the program has no constraint and its
-    solution v = 0 is the LQR plan. If the loop revisits a working set or runs
-    past ``max_iterations``, the sparse program (Clarabel, tight tolerances)
-    solves this step instead; ``safeguard_solves`` counts those.
+    solution v = 0 is the LQR plan.
 
     Attributes:
         last_iterations: active-set iterations (programs solved) of the last
@@ -240,12 +318,21 @@ class ActiveSetMpcProblem:
         last_status: "Solved", or why the last solve failed.
     """
 
-    def __init__(self, *, design: Design, horizon: int, max_iterations: int = 50):
+    def __init__(
+        self,
+        *,
+        design: Design,
+        horizon: int,
+        primal_dual_iterations: int = 8,
+        max_iterations: int | None = None,
+    ):
         """
         Args:
             design: linear model, Q, R, DLQR (K, S) and torque limit.
             horizon: N >= 1 steps.
-            max_iterations: active-set iterations before the safeguard solve.
+            primal_dual_iterations: cap of the fast primal-dual phase.
+            max_iterations: cap of the primal phase before the safeguard solve
+                (default 4 N: each iteration adds or drops one step).
         """
         _check_common(horizon, "dare", "clarabel")
         N = self.horizon = int(horizon)
@@ -266,8 +353,9 @@ class ActiveSetMpcProblem:
         self._limit = float(design.torque_limit)
         self._design = design
         self._solver = _equality_qp_solver()
-        self._max_iterations = int(max_iterations)
-        self._safeguard: MpcProblem | None = None
+        self._primal_dual_iterations = int(primal_dual_iterations)
+        self._max_iterations = 4 * N if max_iterations is None else int(max_iterations)
+        self._safeguard: ReferenceMpcProblem | None = None
         self._working: dict[int, float] = {}  # step -> +1 (at +u_max) or -1 (at -u_max)
         self.last_iterations = 0
         self.safeguard_solves = 0
@@ -286,46 +374,117 @@ class ActiveSetMpcProblem:
         """
         x0 = np.asarray(x0, dtype=float)
         f = self._F @ x0  # the LQR plan, N*m
-        limit = self._limit
-        if not np.isfinite(limit):
+        self.last_iterations = 0
+        if not np.isfinite(self._limit):
             self.last_iterations = 1
+            self.last_status = "Solved"
             return self._solve_working_set(f, {})[0]
-        # Tolerances: a step counts as over the limit beyond 1e-9 relative
-        # (well above the KKT solve's rounding, ~1e-13 relative here).
-        primal_tol = 1e-9 * max(1.0, limit)
         working = {i - 1: s for i, s in self._working.items() if i >= 1}
         if not working:
-            working = {int(i): float(np.sign(f[i])) for i in np.flatnonzero(np.abs(f) > limit + primal_tol)}
+            working = {int(i): float(np.sign(f[i])) for i in np.flatnonzero(np.abs(f) > self._limit + self._primal_tol)}
+        u, working, last = self._primal_dual(f, working)
+        if u is None:
+            u, working = self._primal(f, start=last)
+        if u is None:
+            return self._safeguard_solve(x0)
+        self._working = working
+        self.last_status = "Solved"
+        return u
+
+    @property
+    def _primal_tol(self) -> float:
+        # A step counts as over the limit beyond 1e-9 relative: far above the
+        # KKT solve's rounding (~1e-13 relative here), far below what matters.
+        return 1e-9 * max(1.0, self._limit)
+
+    def _wrong_sign(self, duals: dict[int, float], working: dict[int, float]) -> list[int]:
+        """Steps of W whose multiplier has the wrong sign.
+
+        A step held at +u_max must have a shadow price d(cost)/d(bound) <= 0
+        (else releasing it would lower the cost), one at -u_max >= 0.
+        """
+        if not duals:
+            return []
+        tol = 1e-9 * max(1.0, max(abs(d) for d in duals.values()))
+        return [i for i, d in duals.items() if d * working[i] > tol]
+
+    def _primal_dual(self, f: np.ndarray, working: dict[int, float]):
+        """Primal-dual active-set steps: all violated steps join W, all
+        wrong-signed ones leave, at once. Fast from a good warm start (one
+        iteration in most closed-loop steps) but not guaranteed to converge,
+        so it gives up on a repeated W or after ``primal_dual_iterations``.
+
+        Returns:
+            (u, W, last): the optimum and its W, or (None, W, last) if it gave
+            up; ``last`` is the last plan computed (a start for :meth:`_primal`).
+        """
         seen = set()
-        for iteration in range(1, self._max_iterations + 1):
+        last = f
+        for _ in range(self._primal_dual_iterations):
             key = frozenset(working.items())
             if key in seen:
                 break
             seen.add(key)
             u, duals = self._solve_working_set(f, working)
+            self.last_iterations += 1
             if u is None:
                 break
-            changed = False
-            # Dual feasibility: a step held at +u_max must have a shadow price
-            # d(cost)/d(bound) <= 0 (relaxing the bound would not lower the
-            # cost otherwise), at -u_max >= 0; those that fail leave W.
-            if duals:
-                dual_tol = 1e-9 * max(1.0, max(abs(d) for d in duals.values()))
-                for i, d in duals.items():
-                    if d * working[i] > dual_tol:
-                        del working[i]
-                        changed = True
-            # Primal feasibility: every step over the limit joins W.
-            for i in np.flatnonzero(np.abs(u) > limit + primal_tol):
-                if int(i) not in working:
-                    working[int(i)] = float(np.sign(u[i]))
-                    changed = True
-            if not changed:
-                self._working = working
-                self.last_iterations = iteration
-                self.last_status = "Solved"
-                return u
-        return self._safeguard_solve(x0)
+            last = u
+            leave = self._wrong_sign(duals, working)
+            join = [int(i) for i in np.flatnonzero(np.abs(u) > self._limit + self._primal_tol) if int(i) not in working]
+            if not leave and not join:
+                return u, working, last
+            working = {i: s for i, s in working.items() if i not in leave}
+            working.update({i: float(np.sign(u[i])) for i in join})
+        return None, working, last
+
+    def _primal(self, f: np.ndarray, *, start: np.ndarray):
+        """The primal active-set method: from a feasible plan, each iteration
+        either moves to the working set's minimiser (then drops one
+        wrong-signed step) or stops at the first step that would cross the
+        limit (and adds it). The cost never increases, so it terminates;
+        ``max_iterations`` caps it against degenerate cycling.
+
+        Args:
+            start: any plan (N,); clipped to the limit, it is the feasible start.
+
+        Returns:
+            (u, W) at the optimum, or (None, {}) if capped.
+        """
+        limit, tol = self._limit, self._primal_tol
+        u = np.clip(start, -limit, limit)
+        working = {int(i): float(np.sign(u[i])) for i in np.flatnonzero(np.abs(u) >= limit)}
+        for _ in range(self._max_iterations):
+            u_eq, duals = self._solve_working_set(f, working)
+            self.last_iterations += 1
+            if u_eq is None:
+                break
+            step = u_eq - u
+            # Ratio test over the steps not in W: the largest fraction of the
+            # move that keeps every |u_k| <= limit.
+            alpha, blocking = 1.0, None
+            for i in np.flatnonzero(np.abs(u_eq) > limit + tol):
+                i = int(i)
+                if i in working:
+                    continue
+                bound = limit if step[i] > 0 else -limit
+                fraction = (bound - u[i]) / step[i]
+                if fraction < alpha:
+                    alpha, blocking = max(fraction, 0.0), i
+            if blocking is not None:
+                u = u + alpha * step
+                u[blocking] = limit * np.sign(step[blocking])
+                working[blocking] = float(np.sign(step[blocking]))
+                continue
+            u = u_eq
+            leave = self._wrong_sign(duals, working)
+            if not leave:
+                return u, working
+            # Drop the most wrong-signed multiplier only (one at a time keeps
+            # the cost monotone).
+            worst = max(leave, key=lambda i: duals[i] * working[i])
+            del working[worst]
+        return None, {}
 
     def _solve_working_set(self, f: np.ndarray, working: dict[int, float]):
         """min ||v||^2 s.t. (f + L v)_i = s_i u_max for i in W, as a MathematicalProgram.
@@ -339,15 +498,29 @@ class ActiveSetMpcProblem:
         prog = MathematicalProgram()
         v = prog.NewContinuousVariables(m, "v")
         prog.AddQuadraticCost(2.0 * self._weight * np.eye(m), np.zeros(m), v, is_convex=True)
-        binding = None
+        binding, options = None, None
         if steps.size:
             signs = np.array([working[i] for i in steps])
-            binding = prog.AddLinearEqualityConstraint(self._L[steps, :m], signs * self._limit - f[steps], v)
-        result = self._solver.Solve(prog)
+            rhs = signs * self._limit - f[steps]
+            binding = prog.AddLinearEqualityConstraint(self._L[steps, :m], rhs, v)
+            # The solver checks its KKT residual against an absolute 1e-12 by
+            # default, which rounding exceeds once the right-hand side reaches
+            # ~100 N*m (far from upright); scale it. The plan is then checked
+            # against the limit here, to 1e-9 relative.
+            options = SolverOptions()
+            options.SetOption(self._solver.solver_id(), "FeasibilityTol", 1e-11 * max(1.0, float(np.abs(rhs).max())))
+        result = self._solver.Solve(prog, None, options)
         if not result.is_success():
             self.last_status = f"equality-constrained QP: {result.get_solution_result()}"
             return None, None
         u = f + self._L[:, :m] @ result.GetSolution(v)
+        if steps.size:
+            # The solver's KKT solve squares cond(L_W) (~5e5 at N = 200), so a
+            # long working set far from upright can come back inexact: verify.
+            residual = float(np.abs(u[steps] - signs * self._limit).max())
+            if residual > self._primal_tol:
+                self.last_status = f"equality-constrained QP inexact: residual {residual:.3g} N*m on {steps.size} steps"
+                return None, None
         duals = {}
         if binding is not None:
             duals = dict(zip(steps.tolist(), np.asarray(result.GetDualSolution(binding), dtype=float), strict=True))
@@ -355,13 +528,12 @@ class ActiveSetMpcProblem:
 
     def _safeguard_solve(self, x0: np.ndarray) -> np.ndarray | None:
         if self._safeguard is None:
-            self._safeguard = MpcProblem(design=self._design, horizon=self.horizon, solver="clarabel", tight=True)
+            self._safeguard = ReferenceMpcProblem(design=self._design, horizon=self.horizon)
         self.safeguard_solves += 1
         self._working = {}
         U = self._safeguard.solve(x0)
         self.last_status = f"safeguard: {self._safeguard.last_status}"
-        self.last_iterations = self._max_iterations
-        return U
+        return U if self._safeguard.last_status == "Solved" else None
 
 
 def make_mpc_problem(*, design: Design, horizon: int, terminal_cost: str, solver: str, formulation: str):
@@ -402,11 +574,21 @@ class MpcController(DiscreteController):
         terminal_cost: str,
         solver: str,
         formulation: str = "active_set",
+        problem=None,
     ):
+        """
+        Args:
+            design, dt: as every DiscreteController.
+            horizon, terminal_cost, solver, formulation: as ``MpcConfig``.
+            problem: a ready-made formulation to use instead (anything with
+                ``solve(x0) -> U | None``), e.g. the tight-tolerance reference.
+        """
         super().__init__(design=design, dt=dt)
-        self._problem = make_mpc_problem(
-            design=design, horizon=horizon, terminal_cost=terminal_cost, solver=solver, formulation=formulation
-        )
+        if problem is None:
+            problem = make_mpc_problem(
+                design=design, horizon=horizon, terminal_cost=terminal_cost, solver=solver, formulation=formulation
+            )
+        self._problem = problem
 
     @property
     def problem(self):

@@ -99,10 +99,8 @@ def test_mpc_controller_falls_back_to_saturated_lqr_when_the_solve_fails(design,
     # Far from upright (q1 = 1 rad) the linear prediction grows by ~e^12 over the
     # 2 s horizon and Clarabel reports the sparse QP infeasible: the controller
     # must apply clip(-K x) and raise its fallback flag, not crash or use garbage.
-    # (The active-set formulation solves this state; tests/test_mpc_formulations.py.)
-    sc = dataclasses.replace(
-        scenario, torque_limit=5.0, mpc=dataclasses.replace(scenario.mpc, formulation="sparse")
-    )
+    # (The active-set formulation solves this state: test_mpc_formulations.py.)
+    sc = dataclasses.replace(scenario, torque_limit=5.0, mpc=dataclasses.replace(scenario.mpc, formulation="sparse"))
     limited = dataclasses.replace(design, torque_limit=5.0)
     controller = make_controller("mpc", design=limited, scenario=sc)
     x = np.array([1.0, 0.0, 0.0, 0.0])
