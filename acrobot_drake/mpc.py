@@ -44,6 +44,7 @@ from pydrake.solvers import (
     ScsSolver,
     SolverOptions,
 )
+from scipy.linalg import solve_triangular
 
 from acrobot_drake.controllers import DiscreteController
 from acrobot_drake.lqr import Design
@@ -290,9 +291,11 @@ class ActiveSetMpcProblem:
     if the working set W of steps held at +-u_max is the optimal active set,
     then v_j = 0 beyond its last index, and v is the solution of the
     equality-constrained QP min ||v||^2 s.t. (f + L v)_i = s_i u_max, i in W.
-    Each iteration builds that small MathematicalProgram (variables v_0 ..
-    v_max(W) only) and solves it with Drake's equality-constrained QP solver
-    (one KKT solve), then checks the full QP's KKT conditions: every step's
+    Each iteration builds that small MathematicalProgram (variables up to
+    v_max(W) only; a saturated prefix of W fixes its own v by forward
+    substitution, so those are not variables at all) and solves it with
+    Drake's equality-constrained QP solver (one KKT solve), then checks the
+    full QP's KKT conditions: every step's
     |u_k| <= u_max (primal) and every multiplier of the right sign (dual).
     Only when both hold is a plan returned: it is the QP's optimum, not an
     approximation.
@@ -487,43 +490,70 @@ class ActiveSetMpcProblem:
         return None, {}
 
     def _solve_working_set(self, f: np.ndarray, working: dict[int, float]):
-        """min ||v||^2 s.t. (f + L v)_i = s_i u_max for i in W, as a MathematicalProgram.
+        """min ||v||^2 s.t. (f + L v)_i = s_i u_max for i in W.
+
+        The saturated prefix of W (steps 0 .. p-1, all held at the limit: the
+        usual shape while the motor saturates) fixes v_0 .. v_{p-1} outright,
+        by forward substitution in the unit lower-triangular L; they are not
+        decision variables. The MathematicalProgram holds the rest, v_p ..
+        v_max(W), with W's later steps as equality constraints (Drake's
+        equality-constrained QP solver; none after a pure prefix, whose
+        program then has the single free v_p = 0). The prefix's multipliers
+        follow from stationarity, 2 (R + Bd^T S Bd) v = L_W^T lambda, by back
+        substitution.
 
         Returns:
             (u, duals): the inputs f + L v (N,), and step -> the constraint's
-            dual (shadow price); (None, None) if the solver fails.
+            multiplier (Drake's sign convention: d cost / d bound); (None,
+            None) if the solve fails or comes back inexact.
         """
+        L, limit, N = self._L, self._limit, self.horizon
+        v0 = np.zeros(0)
         steps = np.array(sorted(working), dtype=int)
-        m = int(steps[-1]) + 1 if steps.size else 1  # v_j = 0 beyond the last step of W
-        prog = MathematicalProgram()
-        v = prog.NewContinuousVariables(m, "v")
-        prog.AddQuadraticCost(2.0 * self._weight * np.eye(m), np.zeros(m), v, is_convex=True)
-        binding, options = None, None
-        if steps.size:
-            signs = np.array([working[i] for i in steps])
-            rhs = signs * self._limit - f[steps]
-            binding = prog.AddLinearEqualityConstraint(self._L[steps, :m], rhs, v)
-            # The solver checks its KKT residual against an absolute 1e-12 by
-            # default, which rounding exceeds once the right-hand side reaches
-            # ~100 N*m (far from upright); scale it. The plan is then checked
-            # against the limit here, to 1e-9 relative.
-            options = SolverOptions()
-            options.SetOption(self._solver.solver_id(), "FeasibilityTol", 1e-11 * max(1.0, float(np.abs(rhs).max())))
-        result = self._solver.Solve(prog, None, options)
-        if not result.is_success():
-            self.last_status = f"equality-constrained QP: {result.get_solution_result()}"
-            return None, None
-        u = f + self._L[:, :m] @ result.GetSolution(v)
+        signs = np.array([working[i] for i in steps])
+        p = int(np.sum(steps == np.arange(steps.size)))  # length of the prefix 0 .. p-1 in W
+        fixed = solve_triangular(L[:p, :p], signs[:p] * limit - f[:p], lower=True, unit_diagonal=True) if p else v0
+        tail, tail_signs = steps[p:], signs[p:]
+        m = int(steps[-1]) + 1 if tail.size else min(p + 1, N)  # v_j = 0 beyond the last step of W
+        v = np.zeros(m)
+        v[:p] = fixed
+        tail_duals = np.zeros(0)
+        if m > p:
+            prog = MathematicalProgram()
+            free = prog.NewContinuousVariables(m - p, "v")
+            prog.AddQuadraticCost(2.0 * self._weight * np.eye(m - p), np.zeros(m - p), free, is_convex=True)
+            binding, options = None, None
+            if tail.size:
+                rhs = tail_signs * limit - f[tail] - L[tail, :p] @ fixed
+                binding = prog.AddLinearEqualityConstraint(L[tail, p:m], rhs, free)
+                # The solver checks its KKT residual against an absolute 1e-12
+                # by default, which rounding exceeds once the right-hand side
+                # reaches ~100 N*m (far from upright); scale it. The plan is
+                # checked against the limit below, to 1e-9 relative.
+                options = SolverOptions()
+                options.SetOption(
+                    self._solver.solver_id(), "FeasibilityTol", 1e-11 * max(1.0, float(np.abs(rhs).max()))
+                )
+            result = self._solver.Solve(prog, None, options)
+            if not result.is_success():
+                self.last_status = f"equality-constrained QP: {result.get_solution_result()}"
+                return None, None
+            v[p:] = result.GetSolution(free)
+            if binding is not None:
+                tail_duals = np.asarray(result.GetDualSolution(binding), dtype=float)
+        u = f + L[:, :m] @ v
         if steps.size:
             # The solver's KKT solve squares cond(L_W) (~5e5 at N = 200), so a
             # long working set far from upright can come back inexact: verify.
-            residual = float(np.abs(u[steps] - signs * self._limit).max())
+            residual = float(np.abs(u[steps] - signs * limit).max())
             if residual > self._primal_tol:
                 self.last_status = f"equality-constrained QP inexact: residual {residual:.3g} N*m on {steps.size} steps"
                 return None, None
-        duals = {}
-        if binding is not None:
-            duals = dict(zip(steps.tolist(), np.asarray(result.GetDualSolution(binding), dtype=float), strict=True))
+        prefix_duals = v0
+        if p:
+            stationarity = 2.0 * self._weight * fixed - L[tail, :p].T @ tail_duals
+            prefix_duals = solve_triangular(L[:p, :p], stationarity, trans="T", lower=True, unit_diagonal=True)
+        duals = dict(zip(steps.tolist(), np.concatenate([prefix_duals, tail_duals]).tolist(), strict=True))
         return u, duals
 
     def _safeguard_solve(self, x0: np.ndarray) -> np.ndarray | None:

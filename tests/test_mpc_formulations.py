@@ -205,3 +205,38 @@ def test_active_set_answers_far_from_upright_where_the_sparse_program_fails(limi
         clipped.append(design.saturated_lqr(x))
         x = Ad @ x + Bd[:, 0] * clipped[-1]
     assert sum_v2(U) <= sum_v2(clipped) * (1 + 1e-9)
+
+
+def test_prefix_elimination_gives_drakes_own_solution_and_multipliers(limited, states, reference):
+    # A saturated prefix of W is eliminated by forward substitution and its
+    # multipliers recovered by back substitution. Independent computation: the
+    # same working set given whole to Drake's equality-constrained QP solver,
+    # min (R + Bd'SBd)|v|^2 s.t. (f + L v)_W = s u_max. Tolerances: 1e-9 N*m on
+    # u and 1e-6 relative on the multipliers (the full solve squares cond(L_W);
+    # measured agreement ~1e-10 and ~1e-9).
+    from pydrake.solvers import MathematicalProgram
+
+    from acrobot_drake.mpc import _equality_qp_solver
+
+    i = int(np.argmax((np.abs(reference) > LIMIT - 1e-6).sum(axis=1)))
+    problem = ActiveSetMpcProblem(design=limited, horizon=N)
+    f = problem._F @ states[i]
+    saturated = np.flatnonzero(np.abs(reference[i]) > LIMIT - 1e-6)
+    assert saturated[0] == 0 and saturated.size >= 10  # a prefix to eliminate
+    working = {int(k): float(np.sign(reference[i][k])) for k in saturated}
+    u, duals = problem._solve_working_set(f, working)
+
+    steps = np.array(sorted(working))
+    m = steps[-1] + 1
+    prog = MathematicalProgram()
+    v = prog.NewContinuousVariables(m)
+    prog.AddQuadraticCost(2.0 * problem._weight * np.eye(m), np.zeros(m), v, is_convex=True)
+    rhs = np.array([working[k] for k in steps]) * LIMIT - f[steps]
+    binding = prog.AddLinearEqualityConstraint(problem._L[steps, :m], rhs, v)
+    result = _equality_qp_solver().Solve(prog)
+    assert result.is_success()
+    u_full = f + problem._L[:, :m] @ result.GetSolution(v)
+    full_duals = np.asarray(result.GetDualSolution(binding))
+    assert np.abs(u - u_full).max() <= 1e-9
+    ours = np.array([duals[k] for k in steps])
+    assert np.abs(ours - full_duals).max() <= 1e-6 * np.abs(full_duals).max()

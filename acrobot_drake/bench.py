@@ -1,0 +1,470 @@
+"""Benchmark the MPC formulations and peers: ``python -m acrobot_drake.bench``.
+
+One process, one run, one sequence of states: the states a closed-loop MPC
+meets from the scenario's x0 under the torque limit (saturated for part of the
+run). Every formulation solves the MPC QP from each state in order (warm starts
+allowed, as in a controller), timed per control step around the update of the
+program, the solve and the read-out of u_0. Each u_0 is compared with the
+reference solve of the same QP (:class:`acrobot_drake.mpc.ReferenceMpcProblem`).
+
+Writes into ``--out``: ``bench.json`` (every figure, and the machine),
+``bench.md`` (the tables) and ``horizon_sweep.png`` (time per step against N).
+Timing is printed here and never asserted by a test.
+
+Exit status: 0 on success, 2 for bad input (one line on stderr), 1 if the run fails.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import platform
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from acrobot_drake.compare import _OneLineParser, prepare
+from acrobot_drake.controllers import make_controller
+from acrobot_drake.lqr import Design
+from acrobot_drake.mpc import ActiveSetMpcProblem, MpcProblem, NaiveMpcProblem, ReferenceMpcProblem
+from acrobot_drake.peers import make_peers
+from acrobot_drake.scenario import ScenarioError, load_scenario, validate
+from acrobot_drake.simulate import simulate
+
+DEFAULT_OUT = Path("results") / "bench"
+DEFAULT_SWEEP = (25, 50, 100, 200, 400, 800)
+#: |u - u_ref| that counts as a correct step, N*m (the issue's bound).
+CORRECT_TOLERANCE = 1e-6
+
+
+@dataclasses.dataclass
+class Candidate:
+    """One formulation under test: ``solve(x0) -> u_0 | None``, and its kind
+    ("project", "drake", "floor" or "peer")."""
+
+    name: str
+    kind: str
+    make: object  # (design, horizon) -> object with solve(x0) -> float | None
+
+
+class _FirstInput:
+    """Adapts a plan-returning problem (``solve -> U | None``) to u_0."""
+
+    def __init__(self, problem):
+        self._problem = problem
+
+    def solve(self, x0):
+        U = self._problem.solve(x0)
+        return None if U is None else float(U[0])
+
+
+class _SaturatedLqr:
+    def __init__(self, design: Design):
+        self._design = design
+
+    def solve(self, x0):
+        return self._design.saturated_lqr(x0)
+
+
+def drake_candidates() -> list[Candidate]:
+    """The project's formulations and the saturated-LQR floor, in report order."""
+    return [
+        Candidate(
+            "active_set (this project)", "project", lambda d, n: _FirstInput(ActiveSetMpcProblem(design=d, horizon=n))
+        ),
+        Candidate(
+            "sparse, built once (Drake baseline)", "drake", lambda d, n: _FirstInput(MpcProblem(design=d, horizon=n))
+        ),
+        Candidate("naive, rebuilt every step", "drake", lambda d, n: _FirstInput(NaiveMpcProblem(design=d, horizon=n))),
+        Candidate("saturated LQR (floor)", "floor", lambda d, n: _SaturatedLqr(d)),
+    ]
+
+
+def state_sequence(scenario, design: Design) -> np.ndarray:
+    """The states (K, 4) of the closed-loop ``mpc`` run of the scenario."""
+    controller = make_controller("mpc", design=design, scenario=scenario)
+    return simulate(scenario=scenario, controller=controller).x
+
+
+def reference_inputs(design: Design, horizon: int, states: np.ndarray) -> tuple[np.ndarray, int]:
+    """u_0 of the reference solve per state (NaN where it failed), and how many
+    of the plans saturate their first input."""
+    problem = ReferenceMpcProblem(design=design, horizon=horizon)
+    u = np.full(len(states), np.nan)
+    for i, x in enumerate(states):
+        U = problem.solve(x)
+        if U is not None:
+            u[i] = U[0]
+    saturated = int(np.sum(np.abs(u) >= design.torque_limit - 1e-9))
+    return u, saturated
+
+
+def time_candidate(solver_factory, states: np.ndarray, u_ref: np.ndarray, repeats: int) -> dict:
+    """Times one formulation over the state sequence, ``repeats`` times (each
+    from a freshly built object, so warm starts begin cold at the first state).
+
+    Returns:
+        median/p90/p99/max ms over all timed steps, successes and max |u - u_ref|
+        (N*m) from the first repeat, and how many steps were within
+        ``CORRECT_TOLERANCE``.
+    """
+    times, first = [], None
+    for r in range(repeats):
+        solver = solver_factory()
+        inputs = np.full(len(states), np.nan)
+        for i, x in enumerate(states):
+            start = time.perf_counter()
+            u = solver.solve(x)
+            times.append(time.perf_counter() - start)
+            if u is not None and np.isfinite(u):
+                inputs[i] = u
+        if r == 0:
+            first = inputs
+    ms = 1e3 * np.asarray(times)
+    ok = np.isfinite(first)
+    comparable = ok & np.isfinite(u_ref)
+    errors = np.abs(first[comparable] - u_ref[comparable])
+    return {
+        "median_ms": float(np.median(ms)),
+        "p90_ms": float(np.percentile(ms, 90)),
+        "p99_ms": float(np.percentile(ms, 99)),
+        "max_ms": float(ms.max()),
+        "steps": int(len(states)),
+        "successes": int(ok.sum()),
+        "max_abs_du": float(errors.max()) if errors.size else None,
+        "within_tolerance": int(np.sum(errors <= CORRECT_TOLERANCE)),
+    }
+
+
+def _ratios(results: list[dict]) -> None:
+    baseline = next((r for r in results if r["kind"] == "drake"), None)
+    peers = [r for r in results if r["kind"] == "peer"]
+    fastest_peer = min(peers, key=lambda r: r["median_ms"]) if peers else None
+    for r in results:
+        r["ratio_to_baseline"] = r["median_ms"] / baseline["median_ms"] if baseline else None
+        r["ratio_to_fastest_peer"] = r["median_ms"] / fastest_peer["median_ms"] if fastest_peer else None
+    for r in results:
+        r["fastest_peer"] = fastest_peer["name"] if fastest_peer else None
+
+
+def machine() -> dict:
+    """What the figures were measured on."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        drake_version = version("drake")
+    except PackageNotFoundError:
+        drake_version = "unknown"
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "drake": drake_version,
+        "numpy": np.__version__,
+        "platform": platform.platform(),
+    }
+
+
+def run_benchmark(
+    *,
+    scenario,
+    horizon: int,
+    repeats: int,
+    sweep: tuple[int, ...],
+    sweep_stride: int,
+    peers: bool,
+    closed_loop: bool,
+    log=print,
+) -> dict:
+    """Runs the whole benchmark and returns its figures (see the module docstring)."""
+    design, _ = prepare(dataclasses.replace(scenario, controllers=["lqr"]))
+    log(f"state sequence: closed-loop mpc, {scenario.duration:g} s, torque limit {scenario.torque_limit:g} N*m")
+    states = state_sequence(scenario, design)
+    report = {
+        "machine": machine(),
+        "scenario": scenario.name,
+        "torque_limit_Nm": scenario.torque_limit,
+        "horizon": horizon,
+        "dt_s": scenario.dt,
+        "repeats": repeats,
+        "correct_tolerance_Nm": CORRECT_TOLERANCE,
+    }
+    log(f"reference solves (N = {horizon}, {len(states)} states)")
+    u_ref, saturated = reference_inputs(design, horizon, states)
+    report["states"] = len(states)
+    report["states_first_input_saturated"] = saturated
+    report["reference_failures"] = int(np.sum(~np.isfinite(u_ref)))
+    candidates = drake_candidates()
+    skipped: list[tuple[str, str]] = []
+    peer_classes = []
+    if peers:
+        built, skipped = make_peers(design=design, horizon=horizon)
+        peer_classes = [type(p) for p in built]
+        candidates += [
+            Candidate(cls.name, "peer", lambda d, n, cls=cls: cls(design=d, horizon=n)) for cls in peer_classes
+        ]
+    else:
+        skipped = [("peers", "--no-peers")]
+    for name, reason in skipped:
+        log(f"skipped {name}: {reason}")
+    results = []
+    for c in candidates:
+        log(f"timing {c.name} ({repeats} x {len(states)} steps)")
+        row = {
+            "name": c.name,
+            "kind": c.kind,
+            **time_candidate(lambda c=c: c.make(design, horizon), states, u_ref, repeats),
+        }
+        results.append(row)
+        log(f"  median {row['median_ms']:.3f} ms, p99 {row['p99_ms']:.3f} ms, max |du| {row['max_abs_du']}")
+    _ratios(results)
+    report["formulations"] = results
+    report["skipped"] = [{"name": n, "reason": r} for n, r in skipped]
+
+    if sweep:
+        sweep_states = states[::sweep_stride]
+        report["sweep"] = {"horizons": list(sweep), "states": len(sweep_states), "results": {}}
+        for n in sweep:
+            log(f"horizon sweep: N = {n} ({len(sweep_states)} states)")
+            ref_n, _ = reference_inputs(design, n, sweep_states)
+            for c in candidates:
+                row = time_candidate(lambda c=c, n=n: c.make(design, n), sweep_states, ref_n, 1)
+                report["sweep"]["results"].setdefault(c.name, []).append({"horizon": n, **row})
+    if closed_loop:
+        report["closed_loop"] = []
+        for formulation in ("active_set", "sparse"):
+            sc = dataclasses.replace(
+                scenario, mpc=dataclasses.replace(scenario.mpc, formulation=formulation, horizon=horizon)
+            )
+            controller = make_controller("mpc", design=design, scenario=sc)
+            log(f"closed loop: mpc ({formulation}), {sc.duration:g} s simulated")
+            start = time.perf_counter()
+            run = simulate(scenario=sc, controller=controller)
+            wall = time.perf_counter() - start
+            simulated = sc.num_steps * sc.dt
+            report["closed_loop"].append(
+                {
+                    "formulation": formulation,
+                    "simulated_s": simulated,
+                    "wall_s": wall,
+                    "real_time_factor": simulated / wall,
+                    "controller_median_ms": float(1e3 * np.median(run.solve_time)),
+                    "fallbacks": int(run.fallback.sum()),
+                }
+            )
+    return report
+
+
+def _fmt(v, digits=3) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.{digits}g}"
+    return str(v)
+
+
+def format_markdown(report: dict) -> str:
+    m = report["machine"]
+    lines = [
+        f"Machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, Drake {m['drake']}, numpy {m['numpy']}.",
+        f"Scenario {report['scenario']!r}: N = {report['horizon']}, dt = {report['dt_s']:g} s, "
+        f"|u| <= {report['torque_limit_Nm']:g} N*m; {report['states']} closed-loop states, "
+        f"{report['states_first_input_saturated']} with a saturated first input; {report['repeats']} repeats.",
+        "",
+        "| formulation | median ms | p90 ms | p99 ms | max ms | solved | max \\|u - u_ref\\| (N·m) | "
+        "within 1e-6 | × baseline | × fastest peer |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in report["formulations"]:
+        lines.append(
+            f"| {r['name']} | {r['median_ms']:.3f} | {r['p90_ms']:.3f} | {r['p99_ms']:.3f} | {r['max_ms']:.3f} | "
+            f"{r['successes']}/{r['steps']} | {_fmt(r['max_abs_du'], 2)} | {r['within_tolerance']}/{r['steps']} | "
+            f"{_fmt(r['ratio_to_baseline'])} | {_fmt(r['ratio_to_fastest_peer'])} |"
+        )
+    for s in report.get("skipped", []):
+        lines.append(f"\nSkipped {s['name']}: {s['reason']}.")
+    if "sweep" in report:
+        sw = report["sweep"]
+        lines += ["", f"Median (p99) ms per step against the horizon N, {sw['states']} states:", ""]
+        lines.append("| formulation | " + " | ".join(f"N = {n}" for n in sw["horizons"]) + " |")
+        lines.append("|---|" + "---:|" * len(sw["horizons"]))
+        for name, rows in sw["results"].items():
+            cells = [f"{r['median_ms']:.3g} ({r['p99_ms']:.3g})" for r in rows]
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    if "closed_loop" in report:
+        lines += ["", "| closed loop | simulated s | wall s | real-time factor | controller median ms | fallbacks |"]
+        lines.append("|---|---:|---:|---:|---:|---:|")
+        for r in report["closed_loop"]:
+            lines.append(
+                f"| mpc ({r['formulation']}) | {r['simulated_s']:g} | {r['wall_s']:.2f} | "
+                f"{r['real_time_factor']:.2f} | {r['controller_median_ms']:.3f} | {r['fallbacks']} |"
+            )
+    return "\n".join(lines) + "\n"
+
+
+def plot_sweep(report: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sw = report["sweep"]
+    fig, ax = plt.subplots(figsize=(7.5, 4.8), layout="constrained")
+    for name, rows in sw["results"].items():
+        N = [r["horizon"] for r in rows]
+        line = ax.plot(N, [r["median_ms"] for r in rows], "o-", label=f"{name} (median)")[0]
+        ax.plot(N, [r["p99_ms"] for r in rows], ":", color=line.get_color(), linewidth=1)
+    ax.axhline(report["dt_s"] * 1e3, color="k", linewidth=0.8)
+    ax.text(sw["horizons"][0], report["dt_s"] * 1e3 * 1.1, "control period", fontsize=8)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("horizon N (steps)")
+    ax.set_ylabel("time per control step (ms)")
+    m = report["machine"]
+    ax.set_title(
+        f"MPC step time vs horizon, |u| <= {report['torque_limit_Nm']:g} N·m; dotted: p99\n"
+        f"{m['cpu']}, {m['cores']} cores",
+        fontsize=9,
+    )
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_report(report: dict, out_dir: Path) -> list[Path]:
+    """Writes bench.json, bench.md and (with a sweep) horizon_sweep.png, staged then moved."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=".bench-staging-", dir=out_dir))
+    try:
+        names = ["bench.json", "bench.md"]
+        (staging / "bench.json").write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
+        (staging / "bench.md").write_text(format_markdown(report))
+        if "sweep" in report:
+            plot_sweep(report, staging / "horizon_sweep.png")
+            names.append("horizon_sweep.png")
+        paths = []
+        for name in names:
+            os.replace(staging / name, out_dir / name)
+            paths.append(out_dir / name)
+        return paths
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+def _horizons(text: str) -> tuple[int, ...]:
+    try:
+        values = tuple(int(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"horizons must be comma-separated integers, got {text!r}") from None
+    if not values or any(v < 1 for v in values):
+        raise argparse.ArgumentTypeError(f"horizons must be integers >= 1, got {text!r}")
+    return values
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _OneLineParser(
+        prog="python -m acrobot_drake.bench",
+        description=(
+            "Time the MPC's formulations (this project's active set, Drake's sparse baseline, the naive "
+            "rebuilt program), saturated LQR and installed peers (cvxpy + Clarabel, do-mpc) on one sequence of "
+            "closed-loop states, check every input against a reference solve, sweep the horizon and measure "
+            "the closed loop's real-time factor."
+        ),
+        epilog="Writes bench.json, bench.md and horizon_sweep.png into --out. Peers: pip install -e '.[bench]'.",
+    )
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR", help=f"output folder ({DEFAULT_OUT})")
+    parser.add_argument("--scenario", metavar="FILE", help="scenario YAML or shipped name (default: paper)")
+    parser.add_argument(
+        "--torque-limit",
+        type=float,
+        default=3.0,
+        metavar="NM",
+        help="|u| limit, N*m (default 3: saturated for the first ~0.8 s from the paper's x0)",
+    )
+    parser.add_argument("--horizon", type=_positive_int, default=200, metavar="N", help="horizon N (default 200)")
+    parser.add_argument("--repeats", type=_positive_int, default=3, metavar="R", help="passes over the states (3)")
+    parser.add_argument(
+        "--sweep",
+        type=_horizons,
+        default=DEFAULT_SWEEP,
+        metavar="LIST",
+        help=f"horizons of the sweep (default {','.join(map(str, DEFAULT_SWEEP))})",
+    )
+    parser.add_argument(
+        "--sweep-stride", type=_positive_int, default=5, metavar="K", help="sweep every K-th state (default 5)"
+    )
+    parser.add_argument("--no-sweep", action="store_true", help="skip the horizon sweep")
+    parser.add_argument("--no-peers", action="store_true", help="skip cvxpy and do-mpc")
+    parser.add_argument("--no-closed-loop", action="store_true", help="skip the real-time-factor runs")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        scenario = load_scenario(args.scenario)
+        if math.isnan(args.torque_limit) or args.torque_limit <= 0:
+            raise ScenarioError(f"--torque-limit must be > 0 N*m, got {args.torque_limit!r}")
+        scenario = dataclasses.replace(
+            scenario,
+            torque_limit=args.torque_limit,
+            name=f"{scenario.name} (torque_limit={args.torque_limit:g})",
+            mpc=dataclasses.replace(scenario.mpc, horizon=args.horizon, formulation="active_set", terminal_cost="dare"),
+        )
+        validate(scenario)
+    except ScenarioError as e:
+        print(f"{parser.prog}: error: {e}", file=sys.stderr)
+        return 2
+
+    def log(message: str) -> None:
+        print(message, file=sys.stderr, flush=True)
+
+    try:
+        report = run_benchmark(
+            scenario=scenario,
+            horizon=args.horizon,
+            repeats=args.repeats,
+            sweep=() if args.no_sweep else args.sweep,
+            sweep_stride=args.sweep_stride,
+            peers=not args.no_peers,
+            closed_loop=not args.no_closed_loop,
+            log=log,
+        )
+        paths = write_report(report, args.out)
+    except Exception as e:
+        print(f"{parser.prog}: error: the benchmark failed: {type(e).__name__}: {e}", file=sys.stderr)
+        return 1
+    print(format_markdown(report))
+    print("wrote " + ", ".join(str(p) for p in paths), file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
