@@ -190,8 +190,10 @@ class ReferenceMpcProblem:
     """The reference solve of the sparse QP, for the benchmark and the tests.
 
     Clarabel at 1e-12 tolerances on the sparse (x, u) program still leaves
-    ~1e-6 N*m in a plan whose constraint is barely active. So its active set
-    (steps within 1e-5 N*m of the limit) is then polished: the (x, u) program
+    ~1e-6 N*m in a plan whose constraint is barely active (and at some states
+    stops with InsufficientProgress: then Clarabel at its defaults is used).
+    So its active set (steps within 1e-5, else 1e-4, N*m of the limit) is then
+    polished: the (x, u) program
     with those inputs fixed at the limit is an equality-constrained QP, solved
     exactly by a sparse LU of its KKT matrix (SciPy, independent of Drake and
     of the pre-stabilised variables), and kept only if it satisfies the full
@@ -204,6 +206,7 @@ class ReferenceMpcProblem:
         import scipy.sparse as sp
 
         self._clarabel = MpcProblem(design=design, horizon=horizon, terminal_cost=terminal_cost, tight=True)
+        self._default = MpcProblem(design=design, horizon=horizon, terminal_cost=terminal_cost)
         N, n = int(horizon), design.model.Ad.shape[0]
         Ad, Bd, Q = design.model.Ad, design.model.Bd, design.Q
         terminal = design.S if terminal_cost == "dare" else Q
@@ -225,18 +228,30 @@ class ReferenceMpcProblem:
         self.last_status = ""
 
     def solve(self, x0: np.ndarray) -> np.ndarray | None:
-        import scipy.sparse as sp
-        from scipy.sparse.linalg import spsolve
 
         x0 = np.asarray(x0, dtype=float)
         U = self._clarabel.solve(x0)
         self.last_status = self._clarabel.last_status
+        if U is None:
+            U = self._default.solve(x0)
+            self.last_status = f"tight: {self.last_status}; default: {self._default.last_status}"
         self.last_polished = False
         if U is None or not np.isfinite(self._limit):
             return U
+        for threshold in (1e-5, 1e-4):
+            polished = self._polish(x0, np.flatnonzero(np.abs(U) >= self._limit - threshold), np.sign(U))
+            if polished is not None:
+                self.last_polished = True
+                return polished
+        return U
+
+    def _polish(self, x0: np.ndarray, fixed: np.ndarray, sign: np.ndarray) -> np.ndarray | None:
+        """The exact minimiser with ``fixed`` steps at the limit, if it passes the KKT checks."""
+        import scipy.sparse as sp
+        from scipy.sparse.linalg import spsolve
+
         N, n, limit = self._N, self._n, self._limit
-        fixed = np.flatnonzero(np.abs(U) >= limit - 1e-5)
-        signs = np.sign(U[fixed])
+        signs = sign[fixed]
         fix = sp.csr_matrix(
             (np.ones(fixed.size), (np.arange(fixed.size), N * n + fixed)), shape=(fixed.size, N * n + N)
         )
@@ -251,9 +266,8 @@ class ReferenceMpcProblem:
         nu = multipliers[n * N :]
         tol = 1e-9 * max(1.0, float(np.abs(nu).max()) if nu.size else 1.0)
         if np.all(np.isfinite(polished)) and np.abs(polished).max() <= limit + 1e-9 and np.all(nu * signs >= -tol):
-            self.last_polished = True
             return polished
-        return U
+        return None
 
 
 def _equality_qp_solver():

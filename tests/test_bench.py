@@ -1,0 +1,97 @@
+"""The benchmark's figures are facts about the formulations, checked here on a
+short run (timing itself is printed by the benchmark, never asserted)."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from acrobot_drake import bench
+from acrobot_drake.lqr import design_for
+from acrobot_drake.mpc import ReferenceMpcProblem
+from acrobot_drake.peers import make_peers
+from acrobot_drake.scenario import Scenario
+
+
+@pytest.fixture(scope="module")
+def short_report():
+    # 0.6 s from the paper's x0 at 3 N*m: saturated for the first ~0.5 s of it.
+    sc = dataclasses.replace(Scenario(), torque_limit=3.0, duration=0.6, name="short")
+    return bench.run_benchmark(
+        scenario=sc,
+        horizon=60,
+        repeats=1,
+        sweep=(20, 60),
+        sweep_stride=6,
+        peers=False,
+        closed_loop=True,
+        log=lambda m: None,
+    )
+
+
+def test_every_drake_formulation_agrees_with_the_reference(short_report):
+    rows = {r["name"]: r for r in short_report["formulations"]}
+    # The limit must bind at some states (6 of 60 here) for the check to mean anything.
+    assert short_report["states_first_input_saturated"] >= 5
+    assert short_report["reference_failures"] == 0
+    # The project's formulation: every step within the issue's 1e-6 N*m.
+    fast = rows["active_set (this project)"]
+    assert fast["successes"] == fast["steps"] == fast["within_tolerance"]
+    # Clarabel at its default tolerances: within 1e-4 N*m (measured ~2e-5 at N = 200).
+    for name in ("sparse, built once (Drake baseline)", "naive, rebuilt every step"):
+        assert rows[name]["successes"] == rows[name]["steps"]
+        assert rows[name]["max_abs_du"] <= 1e-4
+    # Saturated LQR is not the MPC: it must differ somewhere under the limit,
+    # or the reference comparison would be blind.
+    assert rows["saturated LQR (floor)"]["max_abs_du"] > 1e-3
+    # Every formulation of the sweep agrees too, at every horizon.
+    for row in short_report["sweep"]["results"]["active_set (this project)"]:
+        assert row["within_tolerance"] == row["steps"], row
+    assert all(r["fallbacks"] == 0 for r in short_report["closed_loop"])
+
+
+def test_report_is_json_and_markdown(short_report, tmp_path):
+    paths = bench.write_report(short_report, tmp_path)
+    assert sorted(p.name for p in paths) == ["bench.json", "bench.md", "horizon_sweep.png"]
+    loaded = json.loads((tmp_path / "bench.json").read_text())
+    assert loaded["formulations"][0]["max_abs_du"] == short_report["formulations"][0]["max_abs_du"]
+    table = (tmp_path / "bench.md").read_text()
+    assert all(r["name"] in table for r in short_report["formulations"])
+
+
+@pytest.mark.parametrize(
+    "argv, fragment",
+    [
+        (["--horizon", "0"], "--horizon"),
+        (["--torque-limit", "-1"], "torque-limit"),
+        (["--torque-limit", "nan"], "torque-limit"),
+        (["--sweep", "25,abc"], "--sweep"),
+        (["--scenario", "no-such-scenario"], "no-such-scenario"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line(argv, fragment, capsys, tmp_path):
+    with pytest.raises(SystemExit) as e:
+        code = bench.main([*argv, "--out", str(tmp_path / "b")])
+        raise SystemExit(code)
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and fragment in err, err
+    assert not (tmp_path / "b").exists()
+
+
+def test_installed_peers_agree_with_the_reference():
+    # Peers are optional ([bench] extra); each present one must solve the same
+    # QP. Tolerances: cvxpy + Clarabel at its defaults 1e-4 N*m (measured
+    # 4e-6), do-mpc's IPOPT at tol 1e-10: 1e-5 N*m (measured 1e-7).
+    design = dataclasses.replace(design_for(Scenario()), torque_limit=3.0)
+    peers, skipped = make_peers(design=design, horizon=60)
+    if not peers:
+        pytest.skip("no peer installed: " + "; ".join(f"{n}: {r}" for n, r in skipped))
+    reference = ReferenceMpcProblem(design=design, horizon=60)
+    tolerance = {"cvxpy + Clarabel": 1e-4, "do-mpc (IPOPT)": 1e-5}
+    states = [np.array(Scenario().x0), np.array([0.005, -0.02, -0.01, 0.05])]
+    for peer in peers:
+        for x in states:
+            u_ref = reference.solve(x)[0]
+            assert abs(peer.solve(x) - u_ref) <= tolerance[peer.name], peer.name
