@@ -341,7 +341,7 @@ class ActiveSetMpcProblem:
         design: Design,
         horizon: int,
         primal_dual_iterations: int = 8,
-        max_iterations: int | None = None,
+        max_iterations: int = 50,
     ):
         """
         Args:
@@ -349,7 +349,10 @@ class ActiveSetMpcProblem:
             horizon: N >= 1 steps.
             primal_dual_iterations: cap of the fast primal-dual phase.
             max_iterations: cap of the primal phase before the safeguard solve
-                (default 4 N: each iteration adds or drops one step).
+                (each iteration adds or drops one step). It bounds the time a
+                hopeless state (far from upright, the plan saturated over most
+                of the horizon) can take, ~50 ms at N = 200; near upright the
+                primal-dual phase finishes first.
         """
         _check_common(horizon, "dare", "clarabel")
         N = self.horizon = int(horizon)
@@ -371,7 +374,7 @@ class ActiveSetMpcProblem:
         self._design = design
         self._solver = _equality_qp_solver()
         self._primal_dual_iterations = int(primal_dual_iterations)
-        self._max_iterations = 4 * N if max_iterations is None else int(max_iterations)
+        self._max_iterations = int(max_iterations)
         self._safeguard: ReferenceMpcProblem | None = None
         self._working: dict[int, float] = {}  # step -> +1 (at +u_max) or -1 (at -u_max)
         self.last_iterations = 0
