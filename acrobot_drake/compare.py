@@ -5,7 +5,10 @@ With no arguments it reproduces the paper's experiment (x0 = [0.02, 0, 0.001,
 prints the metrics next to the paper's reported numbers and writes, into the
 output folder: ``<controller>.csv`` logs, ``metrics.json``, ``scenario.yaml``
 (the scenario actually run) and ``q1.png``, ``q1dot.png``, ``q2.png``,
-``q2dot.png``, ``u.png``.
+``q2dot.png``, ``u.png``. With ``--meldis`` or ``--meshcat`` it then replays
+every controller's acrobot side by side (:mod:`acrobot_drake.visualize`) and
+writes ``replay.html``; ``--html`` and ``--animation`` write a replay page and
+a GIF/MP4 anywhere.
 
 Exit status: 0 on success, 2 for bad input (one line on stderr naming the bad
 value; nothing written), 1 if a run fails (nothing half-written).
@@ -21,10 +24,12 @@ import os
 import shutil
 import sys
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
+from acrobot_drake import visualize
 from acrobot_drake.controllers import DESCRIPTIONS, DiscreteController, make_controller
 from acrobot_drake.logs import write_csv
 from acrobot_drake.lqr import Design, design_for
@@ -122,19 +127,42 @@ def result_files(scenario: Scenario, *, plots: bool) -> list[str]:
     return names + (list(FIGURE_FILES) if plots else [])
 
 
-def write_results(comparison: Comparison, out_dir: Path, *, plots: bool = True) -> list[Path]:
+def write_results(
+    comparison: Comparison,
+    out_dir: Path,
+    *,
+    plots: bool = True,
+    extras: dict[Path, Callable[[Path], object]] | None = None,
+) -> list[Path]:
     """Writes the logs, metrics, scenario and figures into ``out_dir``.
 
     Everything is written into a staging folder first and moved into place only
     when complete, so a failure leaves no half-written results.
 
+    Args:
+        extras: more files, destination path -> a function writing that file's
+            contents to the path it is given (the replay page, the animation).
+            Each is written to a temporary file beside its destination first and
+            moved into place with the rest, after everything was written.
+
     Returns:
-        The paths written in ``out_dir``.
+        The paths written: those in ``out_dir``, then the extras.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=".compare-staging-", dir=out_dir))
+    staged_extras: list[tuple[Path, Path]] = []
     try:
+        for destination, write in (extras or {}).items():
+            destination = Path(destination)
+            destination.parent.mkdir(parents=True, exist_ok=True)
+            handle, temporary = tempfile.mkstemp(
+                prefix=f".{destination.stem}-", suffix=destination.suffix, dir=destination.parent
+            )
+            os.close(handle)
+            staged_extras.append((Path(temporary), destination))
+            write(Path(temporary))
+            os.chmod(temporary, 0o666 & ~_umask())  # mkstemp's 0600 -> an ordinary file's mode
         for name, tr in comparison.trajectories.items():
             write_csv(staging / f"{name}.csv", t=tr.t, x=tr.x, u=tr.u)
         (staging / "metrics.json").write_text(json.dumps(comparison.metrics, indent=2, allow_nan=False) + "\n")
@@ -149,9 +177,20 @@ def write_results(comparison: Comparison, out_dir: Path, *, plots: bool = True) 
         for name in names:
             os.replace(staging / name, out_dir / name)
             paths.append(out_dir / name)
+        for temporary, destination in staged_extras:
+            os.replace(temporary, destination)
+            paths.append(destination)
         return paths
     finally:
         shutil.rmtree(staging, ignore_errors=True)
+        for temporary, _ in staged_extras:
+            temporary.unlink(missing_ok=True)
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def _subtitle(comparison: Comparison) -> str:
@@ -276,7 +315,8 @@ def build_parser() -> argparse.ArgumentParser:
         ),
         epilog=(
             "Writes into --out: <controller>.csv (t,q1,q1dot,q2,q2dot,u), metrics.json, scenario.yaml "
-            "(the scenario actually run), q1.png, q1dot.png, q2.png, q2dot.png, u.png. "
+            "(the scenario actually run), q1.png, q1dot.png, q2.png, q2dot.png, u.png, and with --meldis or "
+            "--meshcat replay.html. "
             "Exit status 2 for bad input (nothing written), 1 if a run fails."
         ),
     )
@@ -315,8 +355,36 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--meldis",
         action="store_true",
-        help="also publish the scene on LCM for a running `python -m pydrake.visualization.meldis` "
-        "(simulations then run in real time); works the same with no Meldis listening",
+        help="after the runs, replay every controller's acrobot side by side (own colour, name plate) in "
+        "real time over LCM, for a running `python -m pydrake.visualization.meldis`; works the same with "
+        "no Meldis listening. Also writes the replay page (--html)",
+    )
+    parser.add_argument(
+        "--meshcat",
+        action="store_true",
+        help="the same side-by-side replay in Drake's own Meshcat server (its URL is printed; on a terminal "
+        "it waits for Enter before playing and before quitting). Also writes the replay page (--html)",
+    )
+    parser.add_argument(
+        "--html",
+        type=Path,
+        metavar="FILE",
+        help="write a self-contained replay page (Meshcat recording, plays offline in a browser) to FILE; "
+        "default <out>/replay.html when --meldis or --meshcat is given",
+    )
+    parser.add_argument(
+        "--animation",
+        type=Path,
+        metavar="FILE",
+        help="write a side-view animation of every controller's acrobot with a time readout: FILE.gif, "
+        "or FILE.mp4 when ffmpeg is on PATH",
+    )
+    parser.add_argument(
+        "--animation-fps",
+        type=float,
+        default=20.0,
+        metavar="FPS",
+        help="frames per simulated second of --animation; it plays in real time (default 20)",
     )
     return parser
 
@@ -361,7 +429,15 @@ def main(argv: list[str] | None = None) -> int:
     except ScenarioError as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 2
-    meldis_lcm = None
+    if args.animation is not None:
+        try:
+            visualize.check_animation_target(args.animation)
+            if not (math.isfinite(args.animation_fps) and args.animation_fps > 0):
+                raise ValueError(f"--animation-fps must be > 0, got {args.animation_fps!r}")
+        except ValueError as e:
+            print(f"{prog}: error: {e}", file=sys.stderr)
+            return 2
+    meldis_lcm = meshcat = None
     if args.meldis:
         from pydrake.lcm import DrakeLcm
 
@@ -370,25 +446,59 @@ def main(argv: list[str] | None = None) -> int:
         except Exception as e:  # no multicast route, for one
             print(f"{prog}: error: cannot open LCM for --meldis: {e}", file=sys.stderr)
             return 2
-        print(f"publishing to Meldis on {meldis_lcm.get_lcm_url()} (real time)", file=sys.stderr)
+    if args.meshcat:
+        from pydrake.geometry import Meshcat
+
+        try:
+            meshcat = Meshcat()
+        except Exception as e:  # no free port, for one
+            print(f"{prog}: error: cannot start Meshcat for --meshcat: {e}", file=sys.stderr)
+            return 2
+        print(f"Meshcat: open {meshcat.web_url()} in a browser", file=sys.stderr, flush=True)
+    html = args.html
+    if html is None and (args.meldis or args.meshcat):
+        html = Path(args.out) / visualize.REPLAY_HTML
     try:
         # prepare() inside raises ScenarioError before anything runs or is written.
-        comparison = run_comparison(
-            scenario=scenario, progress=True, meldis_lcm=meldis_lcm, realtime_rate=1.0 if args.meldis else 0.0
-        )
+        comparison = run_comparison(scenario=scenario, progress=True)
     except ScenarioError as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 2
     except Exception as e:
         print(f"{prog}: error: the run failed, nothing was written: {type(e).__name__}: {e}", file=sys.stderr)
         return 1
+    extras = {}
+    if html is not None:
+        extras[html] = lambda path: path.write_text(visualize.replay_html(comparison.trajectories))
+    if args.animation is not None:
+        extras[args.animation] = lambda path: visualize.write_animation(
+            comparison.trajectories, path, fps=args.animation_fps
+        )
     try:
-        paths = write_results(comparison, args.out, plots=not args.no_plots)
+        paths = write_results(comparison, args.out, plots=not args.no_plots, extras=extras)
     except Exception as e:
         print(f"{prog}: error: cannot write results to {str(args.out)!r}: {type(e).__name__}: {e}", file=sys.stderr)
         return 1
     print(format_report(comparison))
-    print(f"\nWrote {len(paths)} files to {args.out}/: {', '.join(p.name for p in paths)}")
+    in_out = [p.name for p in paths if p.parent == Path(args.out)]
+    print(f"\nWrote {len(in_out)} files to {args.out}/: {', '.join(in_out)}")
+    for path in paths:
+        if path.parent != Path(args.out):
+            print(f"Wrote {path}")
+    if meldis_lcm is not None or meshcat is not None:
+        print("\nSide by side, along +y (the joint axis):\n" + visualize.legend_text(comparison.trajectories))
+        sys.stdout.flush()
+    if meldis_lcm is not None:
+        print(f"replaying in real time to Meldis on {meldis_lcm.get_lcm_url()}", file=sys.stderr, flush=True)
+        visualize.show_in_meldis(comparison.trajectories, lcm=meldis_lcm)
+    if meshcat is not None:
+        interactive = sys.stdin is not None and sys.stdin.isatty()
+        if interactive:
+            input(f"Open {meshcat.web_url()}, then press Enter to play the replay... ")
+        print(f"replaying in real time in Meshcat at {meshcat.web_url()}", file=sys.stderr, flush=True)
+        visualize.show_in_meshcat(comparison.trajectories, meshcat=meshcat)
+        if interactive:
+            input("Done: Meshcat's Animations controls replay it. Press Enter to quit (the page stops with this). ")
     return 0
 
 

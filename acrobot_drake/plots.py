@@ -32,6 +32,14 @@ _STYLES = {
     "passive": {"color": "tab:gray", "linestyle": ":"},
 }
 
+
+def controller_colour(name: str, index: int = 0) -> tuple[float, float, float]:
+    """The RGB colour (each in [0, 1]) of a controller, the same in every figure
+    and viewer; a name without a style takes tab10's colour number ``index``."""
+    colour = _STYLES.get(name, {}).get("color", f"C{index % 10}")
+    return tuple(float(c) for c in matplotlib.colors.to_rgb(colour))
+
+
 #: The file names :func:`write_figures` produces.
 FIGURE_FILES: tuple[str, ...] = tuple(f"{name}.png" for name in (*PUBLIC_STATE_NAMES, "u"))
 
