@@ -489,7 +489,12 @@ def main(argv: list[str] | None = None) -> int:
         print("\nSide by side, along +y (the joint axis):\n" + visualize.legend_text(comparison.trajectories))
         sys.stdout.flush()
     if meldis_lcm is not None:
-        print(f"replaying in real time to Meldis on {meldis_lcm.get_lcm_url()}", file=sys.stderr, flush=True)
+        print(
+            f"replaying in real time to Meldis on {meldis_lcm.get_lcm_url()} (start it first: python -m "
+            f"pydrake.visualization.meldis -p 7000 --meshcat-params {visualize.meldis_camera_file()})",
+            file=sys.stderr,
+            flush=True,
+        )
         visualize.show_in_meldis(comparison.trajectories, lcm=meldis_lcm)
     if meshcat is not None:
         interactive = sys.stdin is not None and sys.stdin.isatty()

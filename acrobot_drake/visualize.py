@@ -12,8 +12,8 @@ in one scene and in simulated time::
 The viewer plant holds one acrobot model instance per controller, parsed from
 ``models/acrobot.urdf`` under the controller's name as a scope (instance
 ``lqr::acrobot``, bodies ``lqr::acrobot::link1`` in the viewers' scene trees).
-Acrobot i's base is welded at y = i * ``SPACING_M``: side by side along the joint
-axis (y), so each one swings in its own x-z plane. Both links of an acrobot take
+Acrobot i's base is welded at y = :func:`offset_y`: ``SPACING_M`` apart along
+the joint axis (y), the row centred on y = 0, so each swings in its own x-z plane. Both links of an acrobot take
 the controller's colour (the colours of :mod:`acrobot_drake.plots`), and a name
 plate (a textured quad with the controller's name in its colour) floats above
 it. The viewer plant is never simulated: it only turns positions into poses.
@@ -85,6 +85,18 @@ LINK_NAMES: tuple[str, ...] = ("base", "link1", "link2")
 CAMERA_DIRECTION: tuple[float, float, float] = (math.sin(math.radians(40)), -math.cos(math.radians(40)), 0.12)
 #: Camera distance from the row's centre, m.
 CAMERA_DISTANCE_M: float = 5.5
+
+
+def meldis_camera_file() -> Path:
+    """Meldis's ``--meshcat-params`` file that aims its camera at the row of acrobots."""
+    return Path(__file__).resolve().parent / "meldis_camera.yaml"
+
+
+def offset_y(index: int, count: int) -> float:
+    """The y position of acrobot ``index`` of ``count``, m: ``SPACING_M`` apart,
+    the row centred on y = 0 (where Meldis's camera, which cannot be told
+    otherwise, looks)."""
+    return SPACING_M * (index - (count - 1) / 2.0)
 
 
 def instance_name(controller: str) -> str:
@@ -183,7 +195,7 @@ def build_replay_scene(builder: DiagramBuilder, *, controllers: Sequence[str], a
     facing = _plate_orientation()
     for i, name in enumerate(controllers):
         (instance,) = Parser(plant, model_name_prefix=name).AddModels(str(model_file()))
-        offsets[name] = SPACING_M * i
+        offsets[name] = offset_y(i, len(controllers))
         # The URDF welds its base to the world at the origin; re-weld it at the offset.
         plant.RemoveJoint(plant.GetJointByName("base_weld", instance))
         plant.WeldFrames(
@@ -390,7 +402,8 @@ def legend_text(trajectories: dict[str, Trajectory]) -> str:
     for i, name in enumerate(trajectories):
         r, g, b = controller_colour(name, i)
         hex_colour = "#{:02x}{:02x}{:02x}".format(*(round(255 * c) for c in (r, g, b)))
-        lines.append(f"  {name}: colour {hex_colour}, base at y = {SPACING_M * i:g} m ({instance_name(name)})")
+        y = offset_y(i, len(trajectories))
+        lines.append(f"  {name}: colour {hex_colour}, base at y = {y:+g} m ({instance_name(name)})")
     return "\n".join(lines)
 
 
@@ -491,7 +504,7 @@ def write_animation(trajectories: dict[str, Trajectory], path: Path, *, fps: flo
             points[name].append(np.array(line))
     every = np.vstack([p for frames in points.values() for p in frames])
     margin = 0.4
-    fig, ax = plt.subplots(figsize=(1.2 + 2.4 * len(trajectories), 4.6), dpi=dpi)
+    fig, ax = plt.subplots(figsize=(2.4 + 2.4 * len(trajectories), 4.8), dpi=dpi)
     ax.set_xlim(every[:, 0].min() - margin, every[:, 0].max() + margin)
     ax.set_ylim(min(every[:, 1].min(), 0.0) - 2 * margin, every[:, 1].max() + margin)
     ax.set_aspect("equal")
@@ -506,10 +519,11 @@ def write_animation(trajectories: dict[str, Trajectory], path: Path, *, fps: flo
         ax.text(spacing * i, -margin, name, ha="center", va="top", color=colour, fontsize=11, fontweight="bold")
         (artists[name],) = ax.plot([], [], "-o", color=colour, linewidth=4, markersize=4, solid_capstyle="round")
         handles.append(Line2D([], [], color=colour, linewidth=4, label=name))
-    ax.legend(handles=handles, loc="upper right", fontsize=9)
-    clock = ax.text(0.02, 0.97, "", transform=ax.transAxes, ha="left", va="top", fontsize=11, family="monospace")
+    # Outside the axes, where no acrobot can swing into them.
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=9)
     ax.set_title("Side view (x-z plane) of each controller's acrobot, replayed from the logs", fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.93))
+    clock = fig.text(0.01, 0.98, "", ha="left", va="top", fontsize=12, family="monospace")
 
     def draw(j):
         for name, line in artists.items():

@@ -103,7 +103,7 @@ def test_side_by_side_replay_publishes_every_link_of_every_controller(paper_runs
             q1 = np.interp(t, times, np.unwrap(np.append(tr.x[:, 0], tr.x_final[0])))
             q12 = q1 + np.interp(t, times, np.unwrap(np.append(tr.x[:, 2], tr.x_final[2])))
             base_p, _ = pose[f"viewer_plant::{name}::acrobot::base"]
-            np.testing.assert_allclose(base_p, [0.0, visualize.SPACING_M * i, 0.0], atol=1e-6)
+            np.testing.assert_allclose(base_p, [0.0, visualize.SPACING_M * (i - 1.5), 0.0], atol=1e-6)  # 4 in a row
             for link, angle in (("link1", q1), ("link2", q12)):
                 _, quat = pose[f"viewer_plant::{name}::acrobot::{link}"]
                 error = np.angle(np.exp(1j * (_pitch(quat) - angle)))
@@ -129,7 +129,10 @@ def meldis(tmp_path):
     env = dict(os.environ, LCM_DEFAULT_URL=lcm_url)
     log = (tmp_path / "meldis.log").open("w")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "pydrake.visualization.meldis", "-p", str(http_port), "--idle-timeout", "120"],
+        [
+            *(sys.executable, "-m", "pydrake.visualization.meldis", "-p", str(http_port), "--idle-timeout", "120"),
+            *("--meshcat-params", str(visualize.meldis_camera_file())),  # the README's command
+        ],
         env=env,
         stdout=log,
         stderr=subprocess.STDOUT,

@@ -179,10 +179,11 @@ def test_replay_page_plays_offline_in_headless_chromium(short_runs, tmp_path):
     # Each acrobot is a 3 m tall pair of links, a few hundred pixels long and a
     # few wide at this camera (about 600 pixels of the colour within 40 levels,
     # shading varies); 100 is a fraction of one link and far above zero, which a
-    # blank canvas gives. tab:red is in no acrobot: it must find (almost) none.
+    # blank canvas gives. tab:pink is in nothing of the scene (Meshcat's
+    # axes triad is red, green, blue): the same test must find none of it.
     counts = {name: int(m.sum()) for name, m in masks.items()}
     assert all(c > 100 for c in counts.values()), counts
-    assert _colour_pixels(image, (0.839, 0.153, 0.157), 40).sum() < 10
+    assert _colour_pixels(image, controller_colour("unknown", 6), 40).sum() == 0  # C6 = tab:pink
     # Side by side along +y, which this camera shows left to right.
     columns = [np.nonzero(masks[name])[1].mean() for name in SHOWN]
     assert columns == sorted(columns), dict(zip(SHOWN, columns, strict=True))
