@@ -187,3 +187,41 @@ def test_replay_page_plays_offline_in_headless_chromium(short_runs, tmp_path):
     # Side by side along +y, which this camera shows left to right.
     columns = [np.nonzero(masks[name])[1].mean() for name in SHOWN]
     assert columns == sorted(columns), dict(zip(SHOWN, columns, strict=True))
+
+
+def test_meldis_and_meshcat_with_nobody_watching_change_nothing_in_the_results(tmp_path, monkeypatch, capsys):
+    # No Meldis listens on this private LCM URL (a free UDP port); no browser
+    # opens the Meshcat page. The run must succeed, print where to look and the
+    # legend, write the replay page, and log exactly what a plain run logs.
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    monkeypatch.setenv("LCM_DEFAULT_URL", f"udpm://239.255.76.67:{port}?ttl=0")
+    common = ["--duration", "0.3", "--no-plots"]
+    assert main(["--out", str(tmp_path / "plain"), *common]) == 0
+    capsys.readouterr()
+    assert main(["--out", str(tmp_path / "watched"), *common, "--meldis", "--meshcat"]) == 0
+    captured = capsys.readouterr()
+    assert re.search(r"Meshcat: open http://\S+:\d+", captured.err), captured.err
+    assert f"replaying in real time to Meldis on udpm://239.255.76.67:{port}" in captured.err
+    for i, name in enumerate(SHOWN):
+        r, g, b = (round(255 * c) for c in controller_colour(name, i))
+        assert f"{name}: colour #{r:02x}{g:02x}{b:02x}" in captured.out
+    watched = {p.name for p in (tmp_path / "watched").iterdir()}
+    assert watched == {p.name for p in (tmp_path / "plain").iterdir()} | {"replay.html"}
+    for name in SHOWN:
+        plain = (tmp_path / "plain" / f"{name}.csv").read_bytes()
+        assert (tmp_path / "watched" / f"{name}.csv").read_bytes() == plain, name
+
+
+def test_live_meshcat_holds_every_controllers_links_and_name_plate(short_runs):
+    from pydrake.geometry import Meshcat
+
+    meshcat = Meshcat()
+    visualize.show_in_meshcat(short_runs.trajectories, meshcat=meshcat, realtime_rate=0.0)
+    for name in SHOWN:
+        for link in ("base", "link1", "link2"):
+            assert meshcat.HasPath(f"/drake/visualizer/{name}/acrobot/{link}"), (name, link)
+        assert meshcat.HasPath(f"/drake/visualizer/{name}_name_plate"), name
