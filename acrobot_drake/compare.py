@@ -469,10 +469,10 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     extras = {}
     if html is not None:
-        extras[html] = lambda path: path.write_text(visualize.replay_html(comparison.trajectories))
+        extras[html] = lambda path: path.write_text(visualize.replay_html(comparison.trajectories, dt=scenario.dt))
     if args.animation is not None:
         extras[args.animation] = lambda path: visualize.write_animation(
-            comparison.trajectories, path, fps=args.animation_fps
+            comparison.trajectories, path, fps=args.animation_fps, dt=scenario.dt
         )
     try:
         paths = write_results(comparison, args.out, plots=not args.no_plots, extras=extras)
@@ -495,13 +495,13 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
             flush=True,
         )
-        visualize.show_in_meldis(comparison.trajectories, lcm=meldis_lcm)
+        visualize.show_in_meldis(comparison.trajectories, lcm=meldis_lcm, dt=scenario.dt)
     if meshcat is not None:
         interactive = sys.stdin is not None and sys.stdin.isatty()
         if interactive:
             input(f"Open {meshcat.web_url()}, then press Enter to play the replay... ")
         print(f"replaying in real time in Meshcat at {meshcat.web_url()}", file=sys.stderr, flush=True)
-        visualize.show_in_meshcat(comparison.trajectories, meshcat=meshcat)
+        visualize.show_in_meshcat(comparison.trajectories, meshcat=meshcat, dt=scenario.dt)
         if interactive:
             input("Done: Meshcat's Animations controls replay it. Press Enter to quit (the page stops with this). ")
     return 0

@@ -13,10 +13,12 @@ The viewer plant holds one acrobot model instance per controller, parsed from
 ``models/acrobot.urdf`` under the controller's name as a scope (instance
 ``lqr::acrobot``, bodies ``lqr::acrobot::link1`` in the viewers' scene trees).
 Acrobot i's base is welded at y = :func:`offset_y`: ``SPACING_M`` apart along
-the joint axis (y), the row centred on y = 0, so each swings in its own x-z plane. Both links of an acrobot take
-the controller's colour (the colours of :mod:`acrobot_drake.plots`), and a name
-plate (a textured quad with the controller's name in its colour) floats above
-it. The viewer plant is never simulated: it only turns positions into poses.
+the joint axis (y), the row centred on y = 0, so that each swings in its own
+x-z plane. Both links of an acrobot take the controller's colour (the colours
+of :mod:`acrobot_drake.plots`), and a name plate (a textured quad with the
+controller's name in its colour) floats above it. The viewer plant is never
+simulated: it only turns positions into poses. Lengths (the acrobot's height,
+the links drawn in the animation) are read from the model's geometry.
 
 A legend in three forms, because no single one reaches every viewer:
 
@@ -70,9 +72,8 @@ from acrobot_drake.state import ANGLE_INDICES, to_drake
 REPLAY_HTML: str = "replay.html"
 #: Distance between neighbouring acrobots along the joint axis y, m.
 SPACING_M: float = 1.5
-#: Height of the name plates' centres above the shoulders, m (the upright
-#: acrobot is L1 + L2 = 3 m tall).
-LABEL_HEIGHT_M: float = 3.5
+#: Height of the name plates' centres above the upright acrobot's tip, m.
+LABEL_CLEARANCE_M: float = 0.5
 #: Name plate size (width, height), m.
 LABEL_SIZE_M: tuple[float, float] = (0.9, 0.3)
 #: The viewers' publish period, s (64 frames per simulated second).
@@ -94,8 +95,7 @@ def meldis_camera_file() -> Path:
 
 def offset_y(index: int, count: int) -> float:
     """The y position of acrobot ``index`` of ``count``, m: ``SPACING_M`` apart,
-    the row centred on y = 0 (where Meldis's camera, which cannot be told
-    otherwise, looks)."""
+    the row centred on y = 0 (where Meldis's camera looks)."""
     return SPACING_M * (index - (count - 1) / 2.0)
 
 
@@ -193,6 +193,7 @@ def build_replay_scene(builder: DiagramBuilder, *, controllers: Sequence[str], a
     plant.RegisterAsSourceForSceneGraph(scene_graph)
     instances, offsets = {}, {}
     facing = _plate_orientation()
+    plate_z = upright_height() + LABEL_CLEARANCE_M
     for i, name in enumerate(controllers):
         (instance,) = Parser(plant, model_name_prefix=name).AddModels(str(model_file()))
         offsets[name] = offset_y(i, len(controllers))
@@ -205,7 +206,7 @@ def build_replay_scene(builder: DiagramBuilder, *, controllers: Sequence[str], a
         plate = _name_plate(asset_folder, name, controller_colour(name, i))
         # No diffuse colour: the viewers then paint the plate with its texture.
         plate_geometry = GeometryInstance(
-            RigidTransform(facing, [0.0, offsets[name], LABEL_HEIGHT_M]), Mesh(str(plate)), f"{name}_name_plate"
+            RigidTransform(facing, [0.0, offsets[name], plate_z]), Mesh(str(plate)), f"{name}_name_plate"
         )
         plate_geometry.set_illustration_properties(IllustrationProperties())
         plant.RegisterVisualGeometry(plant.world_body(), plate_geometry)
@@ -227,13 +228,40 @@ def build_replay_scene(builder: DiagramBuilder, *, controllers: Sequence[str], a
     return ReplayScene(plant=plant, scene_graph=scene_graph, instances=instances, offsets_y=offsets, colours=colours)
 
 
+def upright_height() -> float:
+    """Height of the upright acrobot's highest point above its shoulder, m, from
+    the URDF's link geometry (L1 + L2 for the Spong acrobot)."""
+    from acrobot_drake.plant import add_plant_with_scene_graph
+
+    plant, scene_graph = add_plant_with_scene_graph(DiagramBuilder())
+    context = plant.CreateDefaultContext()  # q = 0: upright
+    instance = plant.GetModelInstanceByName("acrobot")
+    heights = [
+        plant.EvalBodyPoseInWorld(context, body).multiply(p)[2]
+        for body, *ends in _link_segments(plant, scene_graph, instance)
+        for p in ends
+    ]
+    return float(max(heights))
+
+
 def _plate_orientation() -> RotationMatrix:
     """Turns the plates (which face -y) about z to face the Meshcat camera."""
     dx, dy, _ = CAMERA_DIRECTION
     return RotationMatrix.MakeZRotation(math.atan2(dx, -dy))
 
 
-def replay_states(scene: ReplayScene, trajectories: dict[str, Trajectory]) -> tuple[np.ndarray, np.ndarray]:
+def _period(trajectories: dict[str, Trajectory], dt: float | None) -> float:
+    first = next(iter(trajectories.values()))
+    if dt is not None:
+        return float(dt)
+    if first.t.size < 2:
+        raise ValueError("a one-step log does not give its period: pass dt")
+    return float(first.t[1] - first.t[0])
+
+
+def replay_states(
+    scene: ReplayScene, trajectories: dict[str, Trajectory], *, dt: float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """The viewer plant's state at every logged instant.
 
     The public states are converted to Drake's order by
@@ -241,6 +269,10 @@ def replay_states(scene: ReplayScene, trajectories: dict[str, Trajectory]) -> tu
     state through the plant (per model instance). Angles are unwrapped in
     time first (the logs wrap them into [-pi, pi]), so interpolation between
     samples never spins an acrobot the long way round.
+
+    Args:
+        dt: the control period, s; by default the logs' first step (needed for
+            a log of one step).
 
     Returns:
         (times (K+1,), states (n, K+1)): t_k = k dt and the end time, with the
@@ -253,8 +285,7 @@ def replay_states(scene: ReplayScene, trajectories: dict[str, Trajectory]) -> tu
     if set(names) != set(scene.instances):
         raise ValueError(f"trajectories of {sorted(names)} but acrobots of {sorted(scene.instances)}")
     first = trajectories[names[0]]
-    dt = float(first.t[1] - first.t[0]) if first.t.size > 1 else 1.0
-    times = np.append(first.t, first.t[-1] + dt)
+    times = np.append(first.t, first.t[-1] + _period(trajectories, dt))
     context = scene.plant.CreateDefaultContext()
     states = np.empty((scene.plant.num_multibody_states(), times.size))
     public = {}
@@ -296,6 +327,7 @@ def build_replay(
     asset_folder: Path,
     lcm=None,
     meshcat: Meshcat | None = None,
+    dt: float | None = None,
 ) -> Replay:
     """Builds the viewer diagram replaying ``trajectories``.
 
@@ -305,10 +337,11 @@ def build_replay(
             :func:`build_replay_scene`).
         lcm: a DrakeLcm to publish on (Meldis listens), or None.
         meshcat: a Meshcat to draw in, or None.
+        dt: the control period, s (see :func:`replay_states`).
     """
     builder = DiagramBuilder()
     scene = build_replay_scene(builder, controllers=list(trajectories), asset_folder=asset_folder)
-    times, states = replay_states(scene, trajectories)
+    times, states = replay_states(scene, trajectories, dt=dt)
     source = builder.AddSystem(TrajectorySource(PiecewisePolynomial.FirstOrderHold(times, states)))
     source.set_name("logged_states")
     to_pose = builder.AddSystem(MultibodyPositionToGeometryPose(scene.plant, input_multibody_state=True))
@@ -351,28 +384,32 @@ def play(replay: Replay, *, realtime_rate: float) -> None:
     replay.simulator.AdvanceTo(replay.end_time)
 
 
-def show_in_meldis(trajectories: dict[str, Trajectory], *, lcm, realtime_rate: float = 1.0) -> None:
+def show_in_meldis(
+    trajectories: dict[str, Trajectory], *, lcm, realtime_rate: float = 1.0, dt: float | None = None
+) -> None:
     """Publishes the side-by-side replay on ``lcm`` for Meldis, in real time.
 
     LCM publishes whether or not anyone listens, so this runs the same with no
     Meldis.
     """
     with tempfile.TemporaryDirectory(prefix="acrobot-replay-") as folder:
-        play(build_replay(trajectories, asset_folder=Path(folder), lcm=lcm), realtime_rate=realtime_rate)
+        play(build_replay(trajectories, asset_folder=Path(folder), lcm=lcm, dt=dt), realtime_rate=realtime_rate)
 
 
-def show_in_meshcat(trajectories: dict[str, Trajectory], *, meshcat: Meshcat, realtime_rate: float = 1.0) -> None:
+def show_in_meshcat(
+    trajectories: dict[str, Trajectory], *, meshcat: Meshcat, realtime_rate: float = 1.0, dt: float | None = None
+) -> None:
     """Plays the replay in ``meshcat`` in real time, then leaves it there as a
     recording (Meshcat's Animations controls replay it)."""
     with tempfile.TemporaryDirectory(prefix="acrobot-replay-") as folder:
-        replay = build_replay(trajectories, asset_folder=Path(folder), meshcat=meshcat)
+        replay = build_replay(trajectories, asset_folder=Path(folder), meshcat=meshcat, dt=dt)
         replay.meshcat_visualizer.StartRecording(set_transforms_while_recording=True)
         play(replay, realtime_rate=realtime_rate)
         replay.meshcat_visualizer.StopRecording()
         replay.meshcat_visualizer.PublishRecording()
 
 
-def replay_html(trajectories: dict[str, Trajectory]) -> str:
+def replay_html(trajectories: dict[str, Trajectory], *, dt: float | None = None) -> str:
     """A self-contained HTML page replaying the comparison (Meshcat's static page).
 
     The replay is recorded as fast as possible at ``PUBLISH_PERIOD_S`` into a
@@ -388,7 +425,7 @@ def replay_html(trajectories: dict[str, Trajectory]) -> str:
     finally:
         drake_log.setLevel(level)
     with tempfile.TemporaryDirectory(prefix="acrobot-replay-") as folder:
-        replay = build_replay(trajectories, asset_folder=Path(folder), meshcat=meshcat)
+        replay = build_replay(trajectories, asset_folder=Path(folder), meshcat=meshcat, dt=dt)
         replay.meshcat_visualizer.StartRecording(set_transforms_while_recording=False)
         play(replay, realtime_rate=0.0)
         replay.meshcat_visualizer.StopRecording()
@@ -451,10 +488,13 @@ def _link_segments(plant: MultibodyPlant, scene_graph: SceneGraph, instance) -> 
     return segments
 
 
-def write_animation(trajectories: dict[str, Trajectory], path: Path, *, fps: float = 20.0, dpi: int = 80) -> int:
+def write_animation(
+    trajectories: dict[str, Trajectory], path: Path, *, fps: float = 20.0, dpi: int = 80, dt: float | None = None
+) -> int:
     """Writes a side view (x-z plane) of every controller's acrobot as GIF or MP4.
 
-    The acrobots stand side by side along x (one shoulder every 3 m), each in
+    The acrobots stand side by side along x, one shoulder every
+    :func:`upright_height` (so a fallen one just reaches its neighbour), each in
     its controller's colour and named under its shoulder, with a legend and a
     readout of the simulated time. Frame j shows the logs, linearly
     interpolated, at t_j = j / fps (see :func:`animation_frame_count`); the file
@@ -464,7 +504,8 @@ def write_animation(trajectories: dict[str, Trajectory], path: Path, *, fps: flo
         trajectories: controller name -> its logged run (all of one scenario).
         path: ``.gif`` (Pillow) or ``.mp4`` (ffmpeg, when on PATH).
         fps: frames per second of simulated (and of playing) time.
-        dpi: resolution of the 8-inch-high-ish figure.
+        dpi: dots per inch of the figure (4.8 inches high).
+        dt: the control period, s (see :func:`replay_states`).
 
     Returns:
         The number of frames written.
@@ -483,13 +524,13 @@ def write_animation(trajectories: dict[str, Trajectory], path: Path, *, fps: flo
     builder = DiagramBuilder()
     with tempfile.TemporaryDirectory(prefix="acrobot-replay-") as folder:
         scene = build_replay_scene(builder, controllers=list(trajectories), asset_folder=Path(folder))
-    times, states = replay_states(scene, trajectories)
+    times, states = replay_states(scene, trajectories, dt=dt)
     plant, context = scene.plant, scene.plant.CreateDefaultContext()
     segments = {name: _link_segments(plant, scene.scene_graph, inst) for name, inst in scene.instances.items()}
     n_frames = animation_frame_count(float(times[-1]), fps)
     frame_times = np.arange(n_frames) / fps
     # points[name][j] = (2 * links, 2) array of (x, z) world points at frame j.
-    spacing = 3.0
+    spacing = upright_height()
     points = {name: [] for name in trajectories}
     for t in frame_times:
         state = np.array([np.interp(t, times, row) for row in states])
@@ -508,7 +549,7 @@ def write_animation(trajectories: dict[str, Trajectory], path: Path, *, fps: flo
     ax.set_xlim(every[:, 0].min() - margin, every[:, 0].max() + margin)
     ax.set_ylim(min(every[:, 1].min(), 0.0) - 2 * margin, every[:, 1].max() + margin)
     ax.set_aspect("equal")
-    ax.set_xlabel("x (m), shoulders 3 m apart")
+    ax.set_xlabel(f"x (m), shoulders {spacing:g} m apart")
     ax.set_ylabel("z (m)")
     ax.grid(True, alpha=0.3)
     artists, handles = {}, []
