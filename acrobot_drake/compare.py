@@ -420,6 +420,27 @@ def _override_text(value) -> str:
     return f"{value:g}"
 
 
+def _watch(comparison: Comparison, *, meldis_lcm, meshcat) -> None:
+    """The live replays after the results are written: Meldis, then Meshcat."""
+    dt = comparison.scenario.dt
+    if meldis_lcm is not None:
+        print(
+            f"replaying in real time to Meldis on {meldis_lcm.get_lcm_url()} (start it first: python -m "
+            f"pydrake.visualization.meldis -p 7000 --meshcat-params {visualize.meldis_camera_file()})",
+            file=sys.stderr,
+            flush=True,
+        )
+        visualize.show_in_meldis(comparison.trajectories, lcm=meldis_lcm, dt=dt)
+    if meshcat is not None:
+        interactive = sys.stdin is not None and sys.stdin.isatty()
+        if interactive:
+            input(f"Open {meshcat.web_url()}, then press Enter to play the replay... ")
+        print(f"replaying in real time in Meshcat at {meshcat.web_url()}", file=sys.stderr, flush=True)
+        visualize.show_in_meshcat(comparison.trajectories, meshcat=meshcat, dt=dt)
+        if interactive:
+            input("Done: Meshcat's Animations controls replay it. Press Enter to quit (the page stops with this). ")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -488,22 +509,11 @@ def main(argv: list[str] | None = None) -> int:
     if meldis_lcm is not None or meshcat is not None:
         print("\nSide by side, along +y (the joint axis):\n" + visualize.legend_text(comparison.trajectories))
         sys.stdout.flush()
-    if meldis_lcm is not None:
-        print(
-            f"replaying in real time to Meldis on {meldis_lcm.get_lcm_url()} (start it first: python -m "
-            f"pydrake.visualization.meldis -p 7000 --meshcat-params {visualize.meldis_camera_file()})",
-            file=sys.stderr,
-            flush=True,
-        )
-        visualize.show_in_meldis(comparison.trajectories, lcm=meldis_lcm, dt=scenario.dt)
-    if meshcat is not None:
-        interactive = sys.stdin is not None and sys.stdin.isatty()
-        if interactive:
-            input(f"Open {meshcat.web_url()}, then press Enter to play the replay... ")
-        print(f"replaying in real time in Meshcat at {meshcat.web_url()}", file=sys.stderr, flush=True)
-        visualize.show_in_meshcat(comparison.trajectories, meshcat=meshcat, dt=scenario.dt)
-        if interactive:
-            input("Done: Meshcat's Animations controls replay it. Press Enter to quit (the page stops with this). ")
+    try:
+        _watch(comparison, meldis_lcm=meldis_lcm, meshcat=meshcat)
+    except KeyboardInterrupt:
+        print(f"{prog}: replay stopped; the results are written", file=sys.stderr)
+        return 130
     return 0
 
 

@@ -89,6 +89,18 @@ def test_bad_animation_options_exit_2_and_write_nothing(args, fragment, tmp_path
     assert not out.exists()
 
 
+def test_mp4_without_ffmpeg_is_refused_before_anything_runs(tmp_path, capsys):
+    from matplotlib import animation
+
+    if animation.writers.is_available("ffmpeg"):
+        pytest.skip("ffmpeg is on PATH here: MP4 is allowed")
+    out = tmp_path / "out"
+    assert main(["--out", str(out), "--animation", str(tmp_path / "a.mp4")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "ffmpeg" in err[0], err
+    assert not out.exists() and not (tmp_path / "a.mp4").exists()
+
+
 def test_a_failing_extra_file_leaves_nothing_written(short_runs, tmp_path):
     out = tmp_path / "out"
 
