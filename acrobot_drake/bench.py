@@ -324,7 +324,7 @@ def plot_sweep(report: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     sw = report["sweep"]
-    fig, ax = plt.subplots(figsize=(7.5, 4.8), layout="constrained")
+    fig, ax = plt.subplots(figsize=(9.5, 4.8), layout="constrained")
     for name, rows in sw["results"].items():
         N = [r["horizon"] for r in rows]
         line = ax.plot(N, [r["median_ms"] for r in rows], "o-", label=f"{name} (median)")[0]
@@ -333,6 +333,8 @@ def plot_sweep(report: dict, path: Path) -> None:
     ax.text(sw["horizons"][0], report["dt_s"] * 1e3 * 1.1, "control period", fontsize=8)
     ax.set_xscale("log")
     ax.set_yscale("log")
+    ax.set_xticks(sw["horizons"], [str(n) for n in sw["horizons"]])
+    ax.minorticks_off()
     ax.set_xlabel("horizon N (steps)")
     ax.set_ylabel("time per control step (ms)")
     m = report["machine"]
@@ -341,8 +343,8 @@ def plot_sweep(report: dict, path: Path) -> None:
         f"{m['cpu']}, {m['cores']} cores",
         fontsize=9,
     )
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -445,6 +447,13 @@ def main(argv: list[str] | None = None) -> int:
 
     def log(message: str) -> None:
         print(message, file=sys.stderr, flush=True)
+
+    # The reference solve tries Clarabel at 1e-12 first, which Drake reports
+    # at INFO level each time it stops short ("InsufficientProgress") before
+    # the fallback and polish take over; the report counts what matters.
+    import logging
+
+    logging.getLogger("drake").setLevel(logging.WARNING)
 
     try:
         report = run_benchmark(

@@ -101,6 +101,7 @@ class MpcProblem:
         terminal_cost: str = "dare",
         solver: str = "clarabel",
         tight: bool = False,
+        max_iterations: int | None = None,
     ):
         """
         Args:
@@ -110,6 +111,7 @@ class MpcProblem:
             solver: "clarabel", "osqp" or "scs".
             tight: Clarabel with 1e-12 tolerances (the benchmark's and tests'
                 reference solve), instead of its defaults.
+            max_iterations: Clarabel's iteration cap (its default, 200, if None).
         """
         _check_common(horizon, terminal_cost, solver)
         self.horizon = int(horizon)
@@ -118,12 +120,15 @@ class MpcProblem:
         if not self._solver.available():
             raise RuntimeError(f"solver {solver!r} is not available in this Drake build")
         self._options = None
-        if tight:
-            if solver != "clarabel":
-                raise ValueError("tight=True is the Clarabel reference solve; use solver='clarabel'")
+        if (tight or max_iterations is not None) and solver != "clarabel":
+            raise ValueError("tight and max_iterations are Clarabel settings; use solver='clarabel'")
+        if tight or max_iterations is not None:
             self._options = SolverOptions()
+        if tight:
             for name in _TIGHT_CLARABEL:
                 self._options.SetOption(self._solver.solver_id(), name, 1e-12)
+        if max_iterations is not None:
+            self._options.SetOption(self._solver.solver_id(), "max_iter", int(max_iterations))
         self._design = design
         self._terminal_cost = terminal_cost
         self._build()
@@ -202,11 +207,35 @@ class ReferenceMpcProblem:
     ``last_polished`` says which.
     """
 
-    def __init__(self, *, design: Design, horizon: int, terminal_cost: str = "dare"):
+    def __init__(
+        self,
+        *,
+        design: Design,
+        horizon: int,
+        terminal_cost: str = "dare",
+        tight_first: bool = True,
+        max_iterations: int | None = None,
+    ):
+        """
+        Args:
+            design, horizon, terminal_cost: as :class:`MpcProblem`.
+            tight_first: try Clarabel at 1e-12 before its defaults (the
+                reference); False starts from the defaults and relies on the
+                polish alone (the active-set MPC's faster safeguard).
+            max_iterations: Clarabel's iteration cap for both solves (its default if None).
+        """
         import scipy.sparse as sp
 
-        self._clarabel = MpcProblem(design=design, horizon=horizon, terminal_cost=terminal_cost, tight=True)
-        self._default = MpcProblem(design=design, horizon=horizon, terminal_cost=terminal_cost)
+        self._clarabel = (
+            MpcProblem(
+                design=design, horizon=horizon, terminal_cost=terminal_cost, tight=True, max_iterations=max_iterations
+            )
+            if tight_first
+            else None
+        )
+        self._default = MpcProblem(
+            design=design, horizon=horizon, terminal_cost=terminal_cost, max_iterations=max_iterations
+        )
         N, n = int(horizon), design.model.Ad.shape[0]
         Ad, Bd, Q = design.model.Ad, design.model.Bd, design.Q
         terminal = design.S if terminal_cost == "dare" else Q
@@ -230,11 +259,14 @@ class ReferenceMpcProblem:
     def solve(self, x0: np.ndarray) -> np.ndarray | None:
 
         x0 = np.asarray(x0, dtype=float)
-        U = self._clarabel.solve(x0)
-        self.last_status = self._clarabel.last_status
+        U = None
+        if self._clarabel is not None:
+            U = self._clarabel.solve(x0)
+            self.last_status = self._clarabel.last_status
         if U is None:
             U = self._default.solve(x0)
-            self.last_status = f"tight: {self.last_status}; default: {self._default.last_status}"
+            tight = f"tight: {self.last_status}; " if self._clarabel is not None else ""
+            self.last_status = f"{tight}default: {self._default.last_status}"
         self.last_polished = False
         if U is None or not np.isfinite(self._limit):
             return U
@@ -314,17 +346,18 @@ class ActiveSetMpcProblem:
     Only when both hold is a plan returned: it is the QP's optimum, not an
     approximation.
 
-    Two active-set methods move W. First primal-dual steps (violated steps
-    join, wrong-signed ones leave, all at once), from the previous step's W
-    shifted by one sample (a warm start) or from the steps where the LQR plan
-    f exceeds the limit: usually one program per control step. They can
-    cycle, so after ``primal_dual_iterations`` or a repeated W the primal
-    active-set method takes over from the clipped last plan: one step joins
-    or leaves per iteration, the cost never rises, and it terminates. Only if
-    that too is capped, or a working set spans so much of the horizon that
-    the equality-constrained solve comes back inexact (checked), does the
-    reference solve (:class:`ReferenceMpcProblem`, ~10 ms) answer the step;
-    ``safeguard_solves`` counts those.
+    Primal-dual active-set steps move W (violated steps join, wrong-signed
+    ones leave, all at once), from the previous step's W shifted by one
+    sample (a warm start) or from the steps where the LQR plan f exceeds the
+    limit: usually one program per control step. Such steps can cycle, so on
+    a repeated W, after ``max_iterations``, or when a working set spans so
+    much of the horizon that the equality-constrained solve comes back
+    inexact (checked on every solve), the reference solve
+    (:class:`ReferenceMpcProblem`, Clarabel capped at 50 iterations, then
+    polished; ~10-30 ms) answers the step; ``safeguard_solves`` counts those. (A primal
+    active-set phase between the two, one step joining or leaving per
+    iteration, was tried and dropped: on such states each of its iterations
+    costs a long working set's solve and it rarely finished.)
 
     With no active limit (W empty) the program has no constraint and its
     solution v = 0 is the LQR plan.
@@ -340,19 +373,17 @@ class ActiveSetMpcProblem:
         *,
         design: Design,
         horizon: int,
-        primal_dual_iterations: int = 8,
-        max_iterations: int = 50,
+        max_iterations: int = 8,
     ):
         """
         Args:
             design: linear model, Q, R, DLQR (K, S) and torque limit.
             horizon: N >= 1 steps.
-            primal_dual_iterations: cap of the fast primal-dual phase.
-            max_iterations: cap of the primal phase before the safeguard solve
-                (each iteration adds or drops one step). It bounds the time a
-                hopeless state (far from upright, the plan saturated over most
-                of the horizon) can take, ~50 ms at N = 200; near upright the
-                primal-dual phase finishes first.
+            max_iterations: active-set iterations before the safeguard solve.
+                Near upright one to three suffice (measured on closed-loop
+                states under a 3 N*m limit: never more than 7); the cap bounds
+                the time a hopeless state (far from upright, its plan saturated
+                over most of the horizon) spends before the safeguard.
         """
         _check_common(horizon, "dare", "clarabel")
         N = self.horizon = int(horizon)
@@ -373,7 +404,6 @@ class ActiveSetMpcProblem:
         self._limit = float(design.torque_limit)
         self._design = design
         self._solver = _equality_qp_solver()
-        self._primal_dual_iterations = int(primal_dual_iterations)
         self._max_iterations = int(max_iterations)
         self._safeguard: ReferenceMpcProblem | None = None
         self._working: dict[int, float] = {}  # step -> +1 (at +u_max) or -1 (at -u_max)
@@ -402,9 +432,7 @@ class ActiveSetMpcProblem:
         working = {i - 1: s for i, s in self._working.items() if i >= 1}
         if not working:
             working = {int(i): float(np.sign(f[i])) for i in np.flatnonzero(np.abs(f) > self._limit + self._primal_tol)}
-        u, working, last = self._primal_dual(f, working)
-        if u is None:
-            u, working = self._primal(f, start=last)
+        u, working = self._primal_dual(f, working)
         if u is None:
             return self._safeguard_solve(x0)
         self._working = working
@@ -432,15 +460,14 @@ class ActiveSetMpcProblem:
         """Primal-dual active-set steps: all violated steps join W, all
         wrong-signed ones leave, at once. Fast from a good warm start (one
         iteration in most closed-loop steps) but not guaranteed to converge,
-        so it gives up on a repeated W or after ``primal_dual_iterations``.
+        so it gives up on a repeated W or after ``max_iterations``.
 
         Returns:
-            (u, W, last): the optimum and its W, or (None, W, last) if it gave
-            up; ``last`` is the last plan computed (a start for :meth:`_primal`).
+            (u, W): the optimum and its W, or (None, W) if it gave up or an
+            equality-constrained solve failed or came back inexact.
         """
         seen = set()
-        last = f
-        for _ in range(self._primal_dual_iterations):
+        for _ in range(self._max_iterations):
             key = frozenset(working.items())
             if key in seen:
                 break
@@ -449,62 +476,13 @@ class ActiveSetMpcProblem:
             self.last_iterations += 1
             if u is None:
                 break
-            last = u
             leave = self._wrong_sign(duals, working)
             join = [int(i) for i in np.flatnonzero(np.abs(u) > self._limit + self._primal_tol) if int(i) not in working]
             if not leave and not join:
-                return u, working, last
+                return u, working
             working = {i: s for i, s in working.items() if i not in leave}
             working.update({i: float(np.sign(u[i])) for i in join})
-        return None, working, last
-
-    def _primal(self, f: np.ndarray, *, start: np.ndarray):
-        """The primal active-set method: from a feasible plan, each iteration
-        either moves to the working set's minimiser (then drops one
-        wrong-signed step) or stops at the first step that would cross the
-        limit (and adds it). The cost never increases, so it terminates;
-        ``max_iterations`` caps it against degenerate cycling.
-
-        Args:
-            start: any plan (N,); clipped to the limit, it is the feasible start.
-
-        Returns:
-            (u, W) at the optimum, or (None, {}) if capped.
-        """
-        limit, tol = self._limit, self._primal_tol
-        u = np.clip(start, -limit, limit)
-        working = {int(i): float(np.sign(u[i])) for i in np.flatnonzero(np.abs(u) >= limit)}
-        for _ in range(self._max_iterations):
-            u_eq, duals = self._solve_working_set(f, working)
-            self.last_iterations += 1
-            if u_eq is None:
-                break
-            step = u_eq - u
-            # Ratio test over the steps not in W: the largest fraction of the
-            # move that keeps every |u_k| <= limit.
-            alpha, blocking = 1.0, None
-            for i in np.flatnonzero(np.abs(u_eq) > limit + tol):
-                i = int(i)
-                if i in working:
-                    continue
-                bound = limit if step[i] > 0 else -limit
-                fraction = (bound - u[i]) / step[i]
-                if fraction < alpha:
-                    alpha, blocking = max(fraction, 0.0), i
-            if blocking is not None:
-                u = u + alpha * step
-                u[blocking] = limit * np.sign(step[blocking])
-                working[blocking] = float(np.sign(step[blocking]))
-                continue
-            u = u_eq
-            leave = self._wrong_sign(duals, working)
-            if not leave:
-                return u, working
-            # Drop the most wrong-signed multiplier only (one at a time keeps
-            # the cost monotone).
-            worst = max(leave, key=lambda i: duals[i] * working[i])
-            del working[worst]
-        return None, {}
+        return None, working
 
     def _solve_working_set(self, f: np.ndarray, working: dict[int, float]):
         """min ||v||^2 s.t. (f + L v)_i = s_i u_max for i in W.
@@ -575,12 +553,14 @@ class ActiveSetMpcProblem:
 
     def _safeguard_solve(self, x0: np.ndarray) -> np.ndarray | None:
         if self._safeguard is None:
-            self._safeguard = ReferenceMpcProblem(design=self._design, horizon=self.horizon)
+            # Clarabel needs 10-25 iterations near upright; 50 bounds the time
+            # a hopeless state far from upright can take.
+            self._safeguard = ReferenceMpcProblem(design=self._design, horizon=self.horizon, max_iterations=50)
         self.safeguard_solves += 1
         self._working = {}
         U = self._safeguard.solve(x0)
         self.last_status = f"safeguard: {self._safeguard.last_status}"
-        return U if self._safeguard.last_status == "Solved" else None
+        return U
 
 
 def make_mpc_problem(*, design: Design, horizon: int, terminal_cost: str, solver: str, formulation: str):

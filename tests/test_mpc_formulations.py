@@ -142,11 +142,11 @@ def test_warm_start_changes_the_work_not_the_answer(limited, states):
 
 
 def test_safeguard_solve_takes_over_when_the_active_set_gives_up(limited, states, reference):
-    # No primal-dual step and one primal step allowed: a cold start on a
-    # long-saturated state cannot finish, so the tight sparse program answers,
-    # and still to 1e-6.
+    # One active-set iteration allowed: a cold start on a long-saturated state
+    # cannot finish in one, so the safeguard (Clarabel, polished) answers, and
+    # still to 1e-6.
     i = int(np.argmax((np.abs(reference) > LIMIT - 1e-6).sum(axis=1)))
-    problem = ActiveSetMpcProblem(design=limited, horizon=N, primal_dual_iterations=0, max_iterations=1)
+    problem = ActiveSetMpcProblem(design=limited, horizon=N, max_iterations=1)
     U = problem.solve(states[i] * 1.5)  # beyond the shifted-LQR guess
     ref = ReferenceMpcProblem(design=limited, horizon=N).solve(states[i] * 1.5)
     assert problem.safeguard_solves == 1
