@@ -234,3 +234,18 @@ def test_model_error_scales_the_simulated_plant_and_not_the_design(paper_model, 
     assert np.abs(paper_model.energy(tr.x) - paper_model.energy(tr.x[0])).max() > 1e-2
     # The controllers are still designed on the nominal model.
     np.testing.assert_array_equal(design_for(sc).K, design.K)
+
+
+def test_lqg_with_mpc_equals_lqg_with_lqr_without_quantisation():
+    # MPC = LQR (unconstrained, DARE terminal cost) holds under output feedback
+    # too: same seed, same noise, same filter. Without rounding to counts the
+    # two closed loops stay equal to 1e-9 N*m (the MPC's first input matches
+    # the LQR's to ~1e-12 per step, and the loop is smooth). With 4096 counts
+    # a rounding-level difference can flip one reading by a count (README).
+    sc = load_scenario("encoders")
+    sc = dataclasses.replace(
+        sc, duration=2.0, controllers=["lqr", "mpc"], sensors=dataclasses.replace(sc.sensors, counts_per_revolution=0)
+    )
+    runs = run_comparison(scenario=sc).trajectories
+    assert np.abs(runs["lqr"].u - runs["mpc"].u).max() < 1e-9
+    assert np.abs(runs["lqr"].x_hat - runs["mpc"].x_hat).max() < 1e-9
