@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from acrobot_drake.state import ANGLE_INDICES, wrap_angles
+from acrobot_drake.state import ANGLE_INDICES
 
 _BLOCK = 1024  # noise samples drawn at a time
 
@@ -91,7 +91,7 @@ class AngleEncoders(LeafSystem):
         """The reading (2,) of public state x at sample k, rad."""
         q = np.asarray(x, dtype=float)[list(ANGLE_INDICES)]
         y = quantise(q + self._noise[k], self._counts)
-        return wrap_angles(np.array([y[0], 0.0, y[1], 0.0]))[list(ANGLE_INDICES)]
+        return y - 2.0 * np.pi * np.round(y / (2.0 * np.pi))  # wrapped to [-pi, pi]
 
     def _index(self, context) -> int:
         return int(round(context.get_time() / self._dt))
