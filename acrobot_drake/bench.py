@@ -93,17 +93,42 @@ def state_sequence(scenario, design: Design) -> np.ndarray:
     return simulate(scenario=scenario, controller=controller).x
 
 
-def reference_inputs(design: Design, horizon: int, states: np.ndarray) -> tuple[np.ndarray, int]:
-    """u_0 of the reference solve per state (NaN where it failed), and how many
-    of the plans saturate their first input."""
+def reference_inputs(design: Design, horizon: int, states: np.ndarray) -> tuple[np.ndarray, dict]:
+    """u_0 of the reference solve per state (NaN where it failed), and facts
+    about those plans: how many saturate their first input, the most saturated
+    steps in one plan, and how far tight Clarabel alone was from the polished
+    plan (max over states and steps, N*m)."""
     problem = ReferenceMpcProblem(design=design, horizon=horizon)
     u = np.full(len(states), np.nan)
+    most_saturated, unpolished_error = 0, 0.0
     for i, x in enumerate(states):
         U = problem.solve(x)
         if U is not None:
             u[i] = U[0]
-    saturated = int(np.sum(np.abs(u) >= design.torque_limit - 1e-9))
-    return u, saturated
+            most_saturated = max(most_saturated, int(np.sum(np.abs(U) >= design.torque_limit - 1e-9)))
+            if problem.last_polished:
+                unpolished_error = max(unpolished_error, float(np.abs(U - problem.last_unpolished).max()))
+    facts = {
+        "first_input_saturated": int(np.sum(np.abs(u) >= design.torque_limit - 1e-9)),
+        "most_saturated_steps_in_a_plan": most_saturated,
+        "clarabel_alone_max_error_Nm": unpolished_error,
+    }
+    return u, facts
+
+
+def active_set_iterations(design: Design, horizon: int, states: np.ndarray) -> dict:
+    """How many programs the active-set formulation solved per state (warm
+    started along the sequence): {iterations: count}, plus its safeguard solves."""
+    problem = ActiveSetMpcProblem(design=design, horizon=horizon)
+    counts: dict[str, int] = {}
+    for x in states:
+        problem.solve(x)
+        key = str(problem.last_iterations)
+        counts[key] = counts.get(key, 0) + 1
+    return {
+        "per_state": dict(sorted(counts.items(), key=lambda kv: int(kv[0]))),
+        "safeguard_solves": problem.safeguard_solves,
+    }
 
 
 def time_candidate(solver_factory, states: np.ndarray, u_ref: np.ndarray, repeats: int) -> dict:
@@ -205,10 +230,13 @@ def run_benchmark(
         "correct_tolerance_Nm": CORRECT_TOLERANCE,
     }
     log(f"reference solves (N = {horizon}, {len(states)} states)")
-    u_ref, saturated = reference_inputs(design, horizon, states)
+    u_ref, facts = reference_inputs(design, horizon, states)
     report["states"] = len(states)
-    report["states_first_input_saturated"] = saturated
+    report["states_first_input_saturated"] = facts["first_input_saturated"]
+    report["most_saturated_steps_in_a_plan"] = facts["most_saturated_steps_in_a_plan"]
+    report["reference_clarabel_alone_max_error_Nm"] = facts["clarabel_alone_max_error_Nm"]
     report["reference_failures"] = int(np.sum(~np.isfinite(u_ref)))
+    report["active_set_iterations"] = active_set_iterations(design, horizon, states)
     candidates = drake_candidates()
     skipped: list[tuple[str, str]] = []
     peer_classes = []
@@ -284,7 +312,12 @@ def format_markdown(report: dict) -> str:
         f"Machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, Drake {m['drake']}, numpy {m['numpy']}.",
         f"Scenario {report['scenario']!r}: N = {report['horizon']}, dt = {report['dt_s']:g} s, "
         f"|u| <= {report['torque_limit_Nm']:g} N*m; {report['states']} closed-loop states, "
-        f"{report['states_first_input_saturated']} with a saturated first input; {report['repeats']} repeats.",
+        f"{report['states_first_input_saturated']} with a saturated first input, at most "
+        f"{report['most_saturated_steps_in_a_plan']} saturated steps in one plan; {report['repeats']} repeats.",
+        "Reference: Clarabel at 1e-12 on the sparse program, polished (Clarabel alone was off by up to "
+        f"{report['reference_clarabel_alone_max_error_Nm']:.2g} N·m). active_set programs per step: "
+        + ", ".join(f"{k}: {v} states" for k, v in report["active_set_iterations"]["per_state"].items())
+        + f"; safeguard solves: {report['active_set_iterations']['safeguard_solves']}.",
         "",
         "| formulation | median ms | p90 ms | p99 ms | max ms | solved | max \\|u - u_ref\\| (N·m) | "
         "within 1e-6 | × baseline | × fastest peer |",

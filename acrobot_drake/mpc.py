@@ -35,6 +35,7 @@ the controller falls back to saturated LQR for that step.
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 from pydrake.solvers import (
     ChooseBestSolver,
     ClarabelSolver,
@@ -45,6 +46,7 @@ from pydrake.solvers import (
     SolverOptions,
 )
 from scipy.linalg import solve_triangular
+from scipy.sparse.linalg import spsolve
 
 from acrobot_drake.controllers import DiscreteController
 from acrobot_drake.lqr import Design
@@ -195,7 +197,8 @@ class ReferenceMpcProblem:
     """The reference solve of the sparse QP, for the benchmark and the tests.
 
     Clarabel at 1e-12 tolerances on the sparse (x, u) program still leaves
-    ~1e-6 N*m in a plan whose constraint is barely active (and at some states
+    up to ~1e-6 N*m (5e-7 on the benchmark's states, which it reports) in a
+    plan whose constraint is barely active (and at some states
     stops with InsufficientProgress: then Clarabel at its defaults is used).
     So its active set (steps within 1e-5, else 1e-4, N*m of the limit) is then
     polished: the (x, u) program
@@ -224,8 +227,6 @@ class ReferenceMpcProblem:
                 polish alone (the active-set MPC's faster safeguard).
             max_iterations: Clarabel's iteration cap for both solves (its default if None).
         """
-        import scipy.sparse as sp
-
         self._clarabel = (
             MpcProblem(
                 design=design, horizon=horizon, terminal_cost=terminal_cost, tight=True, max_iterations=max_iterations
@@ -254,10 +255,16 @@ class ReferenceMpcProblem:
             rows.append(sp.hstack([block_x, block_u]))
         self._dynamics = sp.vstack(rows).tocsr()
         self.last_polished = False
+        self.last_unpolished: np.ndarray | None = None
         self.last_status = ""
 
     def solve(self, x0: np.ndarray) -> np.ndarray | None:
+        """Solves from the public state x0 (4,).
 
+        Returns:
+            The plan U (N,) in N*m (polished if ``last_polished``), or None if
+            Clarabel failed; ``last_unpolished`` keeps Clarabel's own plan.
+        """
         x0 = np.asarray(x0, dtype=float)
         U = None
         if self._clarabel is not None:
@@ -268,6 +275,7 @@ class ReferenceMpcProblem:
             tight = f"tight: {self.last_status}; " if self._clarabel is not None else ""
             self.last_status = f"{tight}default: {self._default.last_status}"
         self.last_polished = False
+        self.last_unpolished = U
         if U is None or not np.isfinite(self._limit):
             return U
         for threshold in (1e-5, 1e-4):
@@ -279,9 +287,6 @@ class ReferenceMpcProblem:
 
     def _polish(self, x0: np.ndarray, fixed: np.ndarray, sign: np.ndarray) -> np.ndarray | None:
         """The exact minimiser with ``fixed`` steps at the limit, if it passes the KKT checks."""
-        import scipy.sparse as sp
-        from scipy.sparse.linalg import spsolve
-
         N, n, limit = self._N, self._n, self._limit
         signs = sign[fixed]
         fix = sp.csr_matrix(
@@ -354,7 +359,8 @@ class ActiveSetMpcProblem:
     much of the horizon that the equality-constrained solve comes back
     inexact (checked on every solve), the reference solve
     (:class:`ReferenceMpcProblem`, Clarabel capped at 50 iterations, then
-    polished; ~10-30 ms) answers the step; ``safeguard_solves`` counts those. (A primal
+    polished; ~10-30 ms) answers the step; ``safeguard_solves`` counts those.
+    (A primal
     active-set phase between the two, one step joining or leaving per
     iteration, was tried and dropped: on such states each of its iterations
     costs a long working set's solve and it rarely finished.)
@@ -364,7 +370,7 @@ class ActiveSetMpcProblem:
 
     Attributes:
         last_iterations: active-set iterations (programs solved) of the last
-            solve. safeguard_solves: solves handed to the sparse program.
+            solve. safeguard_solves: solves handed to the reference solve.
         last_status: "Solved", or why the last solve failed.
     """
 

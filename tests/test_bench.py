@@ -35,6 +35,11 @@ def test_every_drake_formulation_agrees_with_the_reference(short_report):
     # The limit must bind at some states (6 of 60 here) for the check to mean anything.
     assert short_report["states_first_input_saturated"] >= 5
     assert short_report["reference_failures"] == 0
+    # Closed-loop states never need the active set's safeguard, and the
+    # iteration counts cover every state once.
+    iterations = short_report["active_set_iterations"]
+    assert iterations["safeguard_solves"] == 0
+    assert sum(iterations["per_state"].values()) == short_report["states"]
     # The project's formulation: every step within the 1e-6 N*m.
     fast = rows["active_set (this project)"]
     assert fast["successes"] == fast["steps"] == fast["within_tolerance"]
