@@ -14,10 +14,12 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from acrobot_drake.compare import Comparison, _OneLineParser, run_comparison, write_results
-from acrobot_drake.metrics import SUCCESS_BAND_RAD, SUCCESS_WINDOW_S
+from acrobot_drake.cli import OneLineParser
+from acrobot_drake.comparison import Comparison, run_comparison
+from acrobot_drake.loop import RUNAWAY_SPEED
+from acrobot_drake.results.metrics import SUCCESS_BAND_RAD, SUCCESS_WINDOW_S
+from acrobot_drake.results.writer import write_results
 from acrobot_drake.scenario import ScenarioError, load_scenario, named_scenarios
-from acrobot_drake.simulate import RUNAWAY_SPEED
 from acrobot_drake.state import PUBLIC_STATE_NAMES
 
 DEFAULT_OUT = Path("results") / "scenarios"
@@ -64,7 +66,7 @@ def format_table(comparisons: dict[str, Comparison]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     shipped = sorted(named_scenarios())
-    parser = _OneLineParser(
+    parser = OneLineParser(
         prog="python -m acrobot_drake.scenarios_table",
         description="Run every shipped scenario with its controllers and print one Markdown table of the results.",
         epilog=f"Shipped scenarios: {', '.join(shipped)}. Writes DIR/<scenario>/ (as compare does) and DIR/table.md.",

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from _results import run_on_folder
 
-from acrobot_drake.logs import read_csv
+from acrobot_drake.results.logs import read_csv
 from acrobot_drake.scenario import load_scenario
 from acrobot_drake.state import PUBLIC_STATE_NAMES
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from _results import run_on_folder
 
-from acrobot_drake.paper import REPORTED
+from acrobot_drake.paper.reported import REPORTED
 from acrobot_drake.scenario import load_scenario
 
 
@@ -23,13 +23,21 @@ def _cell(value) -> str:
     return f"{value:.3g}" if isinstance(value, float) else str(value)
 
 
+def _settings(name: str, scenario) -> str:
+    """``name`` with its horizon and W where its config (as run) has them."""
+    config = scenario.controller_configs.get(name)
+    shown = [f"{f} {getattr(config, f):g}" for f in ("horizon", "W") if hasattr(config, f)]
+    return f"{name} ({', '.join(shown)})" if shown else name
+
+
 def table(results: Path) -> str:
     metrics = json.loads((results / "metrics.json").read_text())
     scenario = load_scenario(results / "scenario.yaml")
     names = list(metrics)
     lines = [
-        f"Scenario `{scenario.name}`, {scenario.duration:g} s, dt = {scenario.dt:g} s, "
-        f"horizon {scenario.mpc.horizon}, mpc_paper W = {scenario.mpc_paper.W:g}.",
+        f"Scenario `{scenario.name}`, {scenario.duration:g} s, dt = {scenario.dt:g} s; "
+        + "; ".join(_settings(name, scenario) for name in names)
+        + ".",
         "",
         "| quantity | paper MPC | paper LQR | " + " | ".join(f"`{n}`" for n in names) + " |",
         "|---|---|---|" + "---|" * len(names),

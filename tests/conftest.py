@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from acrobot_drake.compare import run_comparison
-from acrobot_drake.lqr import design_for
+from acrobot_drake.design import design_for
 from acrobot_drake.plant import model_file
 from acrobot_drake.scenario import Scenario
 

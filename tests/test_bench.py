@@ -7,10 +7,10 @@ import json
 import numpy as np
 import pytest
 
-from acrobot_drake import bench
-from acrobot_drake.lqr import design_for
-from acrobot_drake.mpc import ReferenceMpcProblem
-from acrobot_drake.peers import make_peers
+from acrobot_drake.bench import run as bench
+from acrobot_drake.bench.peers import make_peers
+from acrobot_drake.design import design_for
+from acrobot_drake.qp import ReferenceMpcProblem
 from acrobot_drake.scenario import Scenario
 
 

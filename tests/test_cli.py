@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from acrobot_drake.compare import main
-from acrobot_drake.logs import read_csv
+from acrobot_drake.results.logs import read_csv
 from acrobot_drake.scenario import Scenario, load_scenario
 
 

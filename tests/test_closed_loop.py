@@ -9,9 +9,9 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from acrobot_drake.compare import run_comparison
-from acrobot_drake.controllers import DiscreteController, make_controller
+from acrobot_drake.controllers import DiscreteController, Step, make_controller
+from acrobot_drake.loop import add_closed_loop, read_trajectory, simulate
 from acrobot_drake.plant import set_public_state
-from acrobot_drake.simulate import add_closed_loop, read_trajectory, simulate
 
 
 def test_logs_start_at_x0_with_one_row_per_period(paper_runs, scenario):
@@ -37,7 +37,7 @@ def test_torque_is_held_constant_over_each_period(scenario, design):
     # value is discrete state, not recomputed).
     sc = dataclasses.replace(scenario, duration=0.5)
     builder = DiagramBuilder()
-    loop = add_closed_loop(builder=builder, controller=make_controller("lqr", design=design, scenario=sc))
+    loop = add_closed_loop(builder=builder, controller=make_controller("lqr", design=design, scenario=sc), scenario=sc)
     fine = LogVectorOutput(loop.controller.GetOutputPort("u"), builder, publish_period=sc.dt / 4)
     diagram = builder.Build()
     simulator = Simulator(diagram)
@@ -89,13 +89,19 @@ def test_passive_frictionless_plant_conserves_energy(paper_runs, paper_model):
 
 
 class _AlwaysFails(DiscreteController):
+    """Its solve always fails; its fallback policy (its own) is the saturated LQR."""
+
     solves_optimisation = True
 
+    def __init__(self, *, design, dt):
+        super().__init__(dt=dt)
+        self._design = design
+
     def _compute(self, context, x, discrete_state):
-        return None
+        return Step(self._design.saturated_lqr(x), fallback=True)
 
 
-def test_failed_solves_fall_back_to_saturated_lqr_and_are_counted(scenario, design):
+def test_fallback_steps_are_logged_and_counted_with_the_policy_torque(scenario, design):
     sc = dataclasses.replace(scenario, duration=0.3, torque_limit=4.0)
     limited = dataclasses.replace(design, torque_limit=4.0)
     controller = _AlwaysFails(design=limited, dt=sc.dt)

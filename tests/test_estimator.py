@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from acrobot_drake.estimator import C_ANGLES, design_kalman
+from acrobot_drake.loop.estimator import C_ANGLES, design_kalman
 from acrobot_drake.scenario import load_scenario
 
 #: The encoders scenario's noise model, and a noisier process for which the

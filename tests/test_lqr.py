@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from acrobot_drake.lqr import design_lqr
+from acrobot_drake.design import design_lqr
 
 
 def test_gain_satisfies_the_discrete_riccati_equation(design):

@@ -17,10 +17,10 @@ import pytest
 from drake import lcmt_viewer_draw, lcmt_viewer_load_robot
 from pydrake.lcm import DrakeLcm
 
-from acrobot_drake import visualize
+from acrobot_drake import viz as visualize
 from acrobot_drake.controllers import make_controller
-from acrobot_drake.plots import controller_colour
-from acrobot_drake.simulate import simulate
+from acrobot_drake.loop import simulate
+from acrobot_drake.results.plots import controller_colour
 
 LINKS = ("base", "link1", "link2")
 

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from acrobot_drake.controllers import make_controller
-from acrobot_drake.mpc import MpcProblem, solve_status_ok
-from acrobot_drake.paper_mpc import PaperMpc, prediction_matrices
+from acrobot_drake.controllers.mpc import MpcConfig
+from acrobot_drake.controllers.mpc_paper import PaperMpc, prediction_matrices
+from acrobot_drake.qp import MpcProblem, solve_status_ok
 
 
 def _rollout_cost(design, x0, U, *, terminal):
@@ -100,7 +101,7 @@ def test_mpc_controller_falls_back_to_saturated_lqr_when_the_solve_fails(design,
     # 2 s horizon and Clarabel reports the sparse QP infeasible: the controller
     # must apply clip(-K x) and raise its fallback flag, not crash or use garbage.
     # (The active-set formulation solves this state: test_mpc_formulations.py.)
-    sc = dataclasses.replace(scenario, torque_limit=5.0, mpc=dataclasses.replace(scenario.mpc, formulation="sparse"))
+    sc = dataclasses.replace(scenario, torque_limit=5.0, controller_configs={"mpc": MpcConfig(formulation="sparse")})
     limited = dataclasses.replace(design, torque_limit=5.0)
     controller = make_controller("mpc", design=limited, scenario=sc)
     x = np.array([1.0, 0.0, 0.0, 0.0])

@@ -8,14 +8,9 @@ import numpy as np
 import pytest
 
 from acrobot_drake.controllers import make_controller
-from acrobot_drake.mpc import (
-    ActiveSetMpcProblem,
-    MpcController,
-    MpcProblem,
-    NaiveMpcProblem,
-    ReferenceMpcProblem,
-)
-from acrobot_drake.simulate import simulate
+from acrobot_drake.controllers.mpc import MpcController
+from acrobot_drake.loop import simulate
+from acrobot_drake.qp import ActiveSetMpcProblem, MpcProblem, NaiveMpcProblem, ReferenceMpcProblem
 
 LIMIT = 3.0  # N*m: from the paper's x0 the motor saturates for ~0.8 s at this limit.
 N = 200
@@ -68,7 +63,7 @@ def test_active_set_matches_the_reference_to_1e_6_on_every_state(limited, states
     problem = ActiveSetMpcProblem(design=limited, horizon=N)
     for j, (x, U_ref) in enumerate(zip(states, reference, strict=True)):
         before = problem.safeguard_solves
-        U = problem.solve(x)  # warm-started from the previous state, as in closed loop
+        U = problem.solve(x, problem.last_working)  # warm-started from the previous state, as in closed loop
         assert U is not None, problem.last_status
         if j < CLOSED_LOOP.stop:
             # States of the closed loop never need the safeguard.
@@ -128,10 +123,9 @@ def test_warm_start_changes_the_work_not_the_answer(limited, states):
     warm, cold = ActiveSetMpcProblem(design=limited, horizon=N), ActiveSetMpcProblem(design=limited, horizon=N)
     iterations_warm, iterations_cold = [], []
     for x in states:
-        U_warm = warm.solve(x)
+        U_warm = warm.solve(x, warm.last_working)
         iterations_warm.append(warm.last_iterations)
-        cold.reset()
-        U_cold = cold.solve(x)
+        U_cold = cold.solve(x)  # no working set: a cold start
         iterations_cold.append(cold.last_iterations)
         # Both end at the QP's unique minimiser. 1e-8 N*m: the two may take
         # different paths to it (a warm start can reach a plan that a cold
@@ -216,7 +210,7 @@ def test_prefix_elimination_gives_drakes_own_solution_and_multipliers(limited, s
     # measured agreement ~1e-10 and ~1e-9).
     from pydrake.solvers import MathematicalProgram
 
-    from acrobot_drake.mpc import _equality_qp_solver
+    from acrobot_drake.qp.active_set import _equality_qp_solver
 
     i = int(np.argmax((np.abs(reference) > LIMIT - 1e-6).sum(axis=1)))
     problem = ActiveSetMpcProblem(design=limited, horizon=N)

@@ -7,10 +7,12 @@ import numpy as np
 import pytest
 
 from acrobot_drake.compare import run_comparison
-from acrobot_drake.controllers import DiscreteController, make_controller
-from acrobot_drake.estimator import design_kalman
-from acrobot_drake.lqr import design_for
-from acrobot_drake.model_error import apply_model_error
+from acrobot_drake.controllers import DiscreteController, Step, make_controller
+from acrobot_drake.design import design_for
+from acrobot_drake.loop import simulate
+from acrobot_drake.loop.estimator import design_kalman
+from acrobot_drake.loop.model_error import apply_model_error
+from acrobot_drake.loop.sensors import quantise
 from acrobot_drake.plant import make_plant
 from acrobot_drake.scenario import (
     DisturbanceConfig,
@@ -19,8 +21,6 @@ from acrobot_drake.scenario import (
     TorquePulse,
     load_scenario,
 )
-from acrobot_drake.sensors import quantise
-from acrobot_drake.simulate import simulate
 
 
 def _kalman_of(scenario, design):
@@ -46,8 +46,12 @@ def _replay(kalman, scenario, tr):
 class _Overdrive(DiscreteController):
     """Asks for twice the LQR's torque and ignores every limit."""
 
+    def __init__(self, *, design, dt):
+        super().__init__(dt=dt)
+        self.design = design
+
     def _compute(self, context, x, discrete_state):
-        return -2.0 * float(self.design.K[0] @ x)
+        return Step(-2.0 * float(self.design.K[0] @ x))
 
 
 @pytest.mark.parametrize("delay_steps", [0, 1])
@@ -166,7 +170,7 @@ def test_a_runaway_is_stopped_and_reported(design):
     # unlimited LQR destabilises the plant and chases it with torques of
     # ~1000 N*m. The run stops once a joint exceeds RUNAWAY_SPEED (measured:
     # at 1.38 s), keeps the steps completed, and reports failure.
-    from acrobot_drake.simulate import RUNAWAY_SPEED
+    from acrobot_drake.loop import RUNAWAY_SPEED
 
     sc = dataclasses.replace(
         load_scenario("paper"), controllers=["lqr"], model_error=ModelErrorConfig(com_scale=[1.0, 0.9])

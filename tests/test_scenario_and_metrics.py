@@ -6,8 +6,16 @@ import math
 import numpy as np
 import pytest
 
-from acrobot_drake.metrics import SUCCESS_BAND_RAD, balanced, compute_metrics, settling_time, torque_limit_fraction
-from acrobot_drake.paper import EXPERIMENT
+from acrobot_drake.controllers.mpc import MpcConfig
+from acrobot_drake.loop import Trajectory
+from acrobot_drake.paper.reported import EXPERIMENT
+from acrobot_drake.results.metrics import (
+    SUCCESS_BAND_RAD,
+    balanced,
+    compute_metrics,
+    settling_time,
+    torque_limit_fraction,
+)
 from acrobot_drake.scenario import (
     Scenario,
     ScenarioError,
@@ -17,18 +25,20 @@ from acrobot_drake.scenario import (
     named_scenarios,
     validate,
 )
-from acrobot_drake.simulate import Trajectory
 
 
 def test_shipped_paper_scenario_equals_the_defaults():
-    assert load_scenario("paper") == Scenario()
+    # The shipped file spells out every controller's config; resolved, the
+    # defaults are the same scenario.
+    assert validate(load_scenario("paper")) == validate(Scenario())
 
 
 def test_default_scenario_is_the_papers_experiment():
     sc = Scenario()
     assert tuple(sc.x0) == EXPERIMENT["x0"]
     assert sc.dt == EXPERIMENT["dt"] and sc.duration == EXPERIMENT["duration"]
-    assert sc.mpc.horizon == sc.mpc_paper.horizon == EXPERIMENT["horizon"]
+    configs = validate(sc).controller_configs
+    assert configs["mpc"].horizon == configs["mpc_paper"].horizon == EXPERIMENT["horizon"]
     assert sc.controllers == ["lqr", "mpc", "mpc_paper"]
 
 
@@ -46,9 +56,11 @@ def test_dump_then_load_round_trips(tmp_path):
     "yaml_text, fragment",
     [
         ("horizn: 3\n", "horizn"),
-        ("mpc: {horizn: 3}\n", "horizn"),
+        ("controller_configs: {mpc: !MpcConfig {horizn: 3}}\n", "horizn"),
         ("dt: [1, 2]\n", "dt"),
-        ("mpc: {horizon: 2.5}\n", "horizon"),
+        ("controller_configs: {mpc: !MpcConfig {horizon: 2.5}}\n", "horizon"),
+        ("controller_configs: {mpc: {horizon: 50}}\n", "YAML tag"),
+        ("controller_configs: {mpc: !NoSuchConfig {}}\n", "NoSuchConfig"),
     ],
 )
 def test_bad_yaml_is_a_scenario_error_naming_the_key(tmp_path, yaml_text, fragment):
@@ -83,7 +95,7 @@ def test_validate_names_the_bad_value(change, fragment):
 
 def test_validate_rejects_horizons_below_one():
     with pytest.raises(ScenarioError, match="mpc.horizon"):
-        validate(dataclasses.replace(Scenario(), mpc=dataclasses.replace(Scenario().mpc, horizon=0)))
+        validate(dataclasses.replace(Scenario(), controller_configs={"mpc": MpcConfig(horizon=0)}))
 
 
 def test_settling_time_of_a_known_signal():
@@ -98,12 +110,18 @@ def test_settling_time_of_a_known_signal():
 def test_cost_metric_is_the_quadratic_sum():
     t = np.array([0.0, 0.1])
     x = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 2.0, 0.0, 1.0]])
-    tr = Trajectory("x", t, x, np.array([1.0, -2.0]), np.zeros(2), np.zeros(2, bool), np.zeros(4))
+    tr = _trajectory(t, x, np.array([1.0, -2.0]))
     Q = np.diag([10.0, 1.0, 10.0, 1.0])
     m = compute_metrics(tr, Q=Q, R=0.5, dt=0.1, solves=False)
     assert m["cost"] == pytest.approx(10.0 + 4.0 + 1.0 + 0.5 * (1.0 + 4.0))
     assert m["max_abs_u"] == 2.0
     assert "solve_time_ms" not in m
+
+
+def _trajectory(t, x, u, **signals):
+    """A logged run built by hand: no solve time, no fallback, x(T) = 0."""
+    zeros = np.zeros(t.size)
+    return Trajectory("x", t, x, u, np.zeros(4), signals={"solve_time": zeros, "fallback": zeros, **signals})
 
 
 def _with(**nested):
@@ -175,7 +193,7 @@ def test_success_band_and_torque_limit_fraction_of_known_signals():
     t = 0.01 * np.arange(200)
     x = np.zeros((200, 4))
     x[:100, 0] = 1.0  # far from upright early on: allowed
-    tr = Trajectory("x", t, x, np.zeros(200), np.zeros(200), np.zeros(200, bool), np.zeros(4))
+    tr = _trajectory(t, x, np.zeros(200))
     assert balanced(tr, dt=0.01)
     x2 = x.copy()
     x2[150, 2] = SUCCESS_BAND_RAD * 1.01  # once outside the band in the window
@@ -193,7 +211,7 @@ def test_estimation_rms_wraps_angle_differences():
     t = np.array([0.0, 0.1])
     x = np.array([[np.pi - 0.01, 1.0, 0.0, 0.0], [0.0, -1.0, 0.0, 0.0]])
     x_hat = np.array([[-np.pi + 0.01, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]])
-    tr = Trajectory("x", t, x, np.zeros(2), np.zeros(2), np.zeros(2, bool), np.zeros(4), x_hat=x_hat)
+    tr = _trajectory(t, x, np.zeros(2), x_hat=x_hat)
     rms = compute_metrics(tr, Q=np.eye(4), R=1.0, dt=0.1, solves=False)["estimation_rms"]
     # q1 differs by 0.02 rad across the +-pi seam (not 2 pi - 0.02).
     assert rms["q1"] == pytest.approx(np.sqrt(0.02**2 / 2), rel=1e-9)

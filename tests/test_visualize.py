@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 from PIL import Image, ImageSequence
 
-from acrobot_drake import visualize
+from acrobot_drake import viz as visualize
 from acrobot_drake.compare import main, run_comparison, write_results
-from acrobot_drake.plots import controller_colour
+from acrobot_drake.results.plots import controller_colour
 from acrobot_drake.state import to_public
 
 SHOWN = ("lqr", "mpc", "mpc_paper")
@@ -195,7 +195,7 @@ def test_replay_page_plays_offline_in_headless_chromium(short_runs, tmp_path):
     # axes triad is red, green, blue): the same test must find none of it.
     counts = {name: int(m.sum()) for name, m in masks.items()}
     assert all(c > 100 for c in counts.values()), counts
-    assert _colour_pixels(image, controller_colour("unknown", 6), 40).sum() == 0  # C6 = tab:pink
+    assert _colour_pixels(image, controller_colour("unknown", 3), 40).sum() == 0  # tab:pink, on no acrobot here
     # Side by side along +y, which this camera shows left to right.
     columns = [np.nonzero(masks[name])[1].mean() for name in SHOWN]
     assert columns == sorted(columns), dict(zip(SHOWN, columns, strict=True))

@@ -1,4 +1,4 @@
-# The paper's experiment (PAPER.md section 4), on the Spong parameters.
+# The paper's experiment (its section 4), on the Spong parameters.
 # Units: x0 in [rad, rad/s, rad, rad/s] (public order q1, q1dot, q2, q2dot),
 # dt and duration in s, torque_limit in N*m, R and W in 1/(N*m)^2.
 name: paper
@@ -18,19 +18,23 @@ R: 1.0
 torque_limit: .inf
 controllers: [lqr, mpc, mpc_paper]
 integrator_accuracy: 1.0e-08
-mpc:
-  horizon: 200
-  terminal_cost: dare
-  solver: clarabel
-  # Exact and fast; 'sparse' is the (x, u) program, 'naive' rebuilds it.
-  formulation: active_set
-mpc_paper:
-  horizon: 200
-  # W = R = 1 (the paper's "same parameters") is unstable on these parameters;
-  # see README, "Reproducing the paper".
-  W: 0.01
-  newton_tolerance: 1.0e-08
-  newton_max_iterations: 10
+# Each controller instance's settings, its kind as the YAML tag (a name not
+# listed here runs its kind's defaults; see docs/architecture.md).
+controller_configs:
+  lqr: !LqrConfig {}
+  mpc: !MpcConfig
+    horizon: 200
+    terminal_cost: dare
+    solver: clarabel
+    # Exact and fast; 'sparse' is the (x, u) program, 'naive' rebuilds it.
+    formulation: active_set
+  mpc_paper: !PaperMpcConfig
+    horizon: 200
+    # W = R = 1 (the paper's "same parameters") is unstable on these parameters;
+    # see docs/reproduction.md.
+    W: 0.01
+    newton_tolerance: 1.0e-08
+    newton_max_iterations: 10
 # Beyond the paper, all off here (see the other shipped scenarios).
 seed: 0                    # seeds every random draw (the encoder noise)
 computation_delay: false   # true: the torque computed at t_k is applied one period later

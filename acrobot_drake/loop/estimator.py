@@ -35,8 +35,6 @@ update at t_k, which sees every system's state from before t_k's updates, reads
 the estimate of t_k and not the one of t_{k-1}.
 """
 
-from __future__ import annotations
-
 import dataclasses
 
 import numpy as np
@@ -44,10 +42,40 @@ import scipy.linalg
 from pydrake.systems.estimators import DiscreteTimeSteadyStateKalmanFilter
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from acrobot_drake.checks import ScenarioError, check_bool, check_int, check_positive, check_vector
 from acrobot_drake.linearization import LinearModel
+from acrobot_drake.loop.bus import LoopBus, LoopFeature, Signal
+from acrobot_drake.loop.sensors import AngleEncoders, SensorConfig, noise_samples
 from acrobot_drake.state import ANGLE_INDICES, wrap_angles
 
+
 #: The measurement matrix (2, 4): the encoders read q1 and q2 of [q1, q1dot, q2, q2dot].
+@dataclasses.dataclass
+class EstimatorConfig:
+    """The steady-state discrete Kalman filter (LQE) on the angle readings.
+
+    Designed on the upright zero-order-hold model x_{k+1} = Ad x_k + Bd u_k + w_k,
+    y_k = C x_k + v_k (C picks q1, q2) with w ~ N(0, diag(process_noise_std^2))
+    and v ~ N(0, diag(measurement_noise_std^2)). Disabled, every controller gets
+    the true state (the paper's full state feedback).
+
+    Attributes:
+        enabled: feed the controllers the estimate instead of the true state.
+        process_noise_std: (4,) per-step standard deviations of w, public order,
+            in rad and rad/s; the filter's trust in its model.
+        measurement_noise_std: (2,) standard deviations of v for q1 and q2,
+            rad. An honest value is sqrt(noise_std^2 + delta^2 / 12) (the
+            quantisation error is uniform on +-delta/2).
+        initial_estimate: (4,) the estimate before the first reading, public
+            order, rad and rad/s.
+    """
+
+    enabled: bool = False
+    process_noise_std: list[float] = dataclasses.field(default_factory=lambda: [1e-6, 3e-4, 1e-6, 3e-4])
+    measurement_noise_std: list[float] = dataclasses.field(default_factory=lambda: [1e-3, 1e-3])
+    initial_estimate: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0])
+
+
 C_ANGLES: np.ndarray = np.eye(4)[list(ANGLE_INDICES)]
 
 
@@ -215,3 +243,66 @@ class KalmanFilterSystem(LeafSystem):
 
     def _update(self, context, discrete_state) -> None:
         discrete_state.get_mutable_vector(self._memory).SetFromVector(self._estimate(context))
+
+
+class OutputFeedback(LoopFeature):
+    """Scenario fields ``sensors`` and ``estimator``: with ``estimator.enabled``,
+    the controller sees the Kalman filter's estimate built from the encoders
+    (and the torque the plant received) instead of the true state.
+
+    Logs ``x_hat`` (CSV columns ``q1_hat`` .. ``q2dot_hat``) and ``y`` (the
+    reading the filter used at t_k).
+    """
+
+    fields = ("sensors", "estimator")
+
+    def validate(self, scenario) -> None:
+        sensors, estimator = scenario.sensors, scenario.estimator
+        check_int(sensors.counts_per_revolution, "sensors.counts_per_revolution", minimum=0)
+        check_positive(sensors.noise_std, "sensors.noise_std (rad)", allow_zero=True)
+        check_int(sensors.delay_steps, "sensors.delay_steps", minimum=0, maximum=1)
+        check_bool(estimator.enabled, "estimator.enabled")
+        if not estimator.enabled and sensors != SensorConfig():
+            # Without the filter the controllers see the true state: sensor
+            # settings would silently do nothing.
+            raise ScenarioError("sensors are set but estimator.enabled is false; the sensors feed only the estimator")
+        check_vector(estimator.process_noise_std, "estimator.process_noise_std", 4, nonnegative=True)
+        check_vector(estimator.measurement_noise_std, "estimator.measurement_noise_std", 2, positive=True)
+        check_vector(estimator.initial_estimate, "estimator.initial_estimate", 4)
+
+    def wire(self, bus: LoopBus, scenario) -> None:
+        if not scenario.estimator.enabled:
+            return
+        from acrobot_drake.linearization import upright_linear_model
+
+        sensors, cfg = scenario.sensors, scenario.estimator
+        encoders = bus.add(
+            "encoders",
+            AngleEncoders(
+                dt=bus.dt,
+                counts_per_revolution=sensors.counts_per_revolution,
+                noise_std=sensors.noise_std,
+                delay_steps=sensors.delay_steps,
+                # One draw per logged sample: t_0 .. t_K.
+                noise=noise_samples(seed=scenario.seed, std=sensors.noise_std, count=scenario.num_steps + 1),
+            ),
+        )
+        design = design_kalman(
+            model=upright_linear_model(bus.dt),
+            process_noise_std=np.asarray(cfg.process_noise_std, dtype=float),
+            measurement_noise_std=np.asarray(cfg.measurement_noise_std, dtype=float),
+            delay_steps=sensors.delay_steps,
+        )
+        estimator = bus.add(
+            "kalman_filter",
+            KalmanFilterSystem(
+                design=design, dt=bus.dt, initial_estimate=np.asarray(cfg.initial_estimate, dtype=float)
+            ),
+        )
+        bus.builder.Connect(bus.feedback, encoders.get_input_port())
+        bus.builder.Connect(encoders.GetOutputPort("y"), estimator.GetInputPort("y"))
+        bus.builder.Connect(bus.applied, estimator.GetInputPort("u"))
+        bus.feedback = estimator.GetOutputPort("x_hat")
+        names = ("q1", "q1dot", "q2", "q2dot")
+        bus.signals.append(Signal("x_hat", bus.feedback, tuple(f"{n}_hat" for n in names)))
+        bus.signals.append(Signal("y", encoders.GetOutputPort("y")))

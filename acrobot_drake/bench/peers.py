@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from acrobot_drake.lqr import Design
+from acrobot_drake.design import Design
 
 
 def _square_root(M: np.ndarray) -> np.ndarray:

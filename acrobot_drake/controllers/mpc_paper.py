@@ -1,4 +1,4 @@
-"""The paper's MPC (PAPER.md section 3.2), implemented as written.
+"""``mpc_paper``: the paper's MPC (its section 3.2), implemented as written.
 
 Prediction over n = np = nc steps with output matrix C = I::
 
@@ -20,13 +20,14 @@ conditioned at n = 200 (cond ~ 1e10 or more for this unstable plant), so it is
 Cholesky-factorised once and solved with, never inverted.
 """
 
-from __future__ import annotations
+import dataclasses
 
 import numpy as np
 import scipy.linalg
 
-from acrobot_drake.controllers import DiscreteController
-from acrobot_drake.lqr import Design
+from acrobot_drake.checks import check_int, check_positive
+from acrobot_drake.controllers.base import ControllerKind, DiscreteController, Step
+from acrobot_drake.design import Design
 
 
 def prediction_matrices(Ad: np.ndarray, Bd: np.ndarray, horizon: int, C: np.ndarray | None = None):
@@ -136,10 +137,39 @@ def unconstrained_gain(design: Design, *, horizon: int, W: float) -> np.ndarray:
     return PaperMpc(design=design, horizon=horizon, W=W, newton_tolerance=1.0, newton_max_iterations=1).linear_gain()
 
 
+@dataclasses.dataclass
+class PaperMpcConfig:
+    """The paper's own MPC (its section 3.2).
+
+    Condensed prediction ``Y = F x + G U`` with output matrix C = I, cost
+    ``Y^T Qbar Y + W U^T U`` with Qbar = blockdiag(Q, ..., Q) (the scenario's Q), no
+    terminal cost, minimised by Newton-Raphson from the previous U.
+
+    Attributes:
+        horizon: n = np = nc, in control steps.
+        W: input weight, in 1/(N*m)^2. The paper says "the same parameters" as
+            the LQR, but W = R = 1 makes this MPC unstable on the Spong
+            parameters (closed-loop spectral radius > 1); the default 0.01 is
+            the value chosen here (docs/reproduction.md).
+        newton_tolerance: stop when ||grad P||^2 < this (the paper's epsilon,
+            unstated there), in (cost per N*m)^2. P is quadratic, so one
+            Newton step leaves only rounding in grad P (cond(H) ~ 4e11 here);
+            1e-8 stops after that step, a much smaller value runs to the cap.
+        newton_max_iterations: the paper's iteration cap j.
+    """
+
+    horizon: int = 200
+    W: float = 0.01
+    newton_tolerance: float = 1e-8
+    newton_max_iterations: int = 10
+
+
 class PaperMpcController(DiscreteController):
     """The paper's MPC as a controller; the previous U is discrete state.
 
-    Ports as every :class:`~acrobot_drake.controllers.DiscreteController`.
+    Ports as every :class:`~acrobot_drake.controllers.base.DiscreteController`.
+    Fallback policy: a non-finite Newton result applies the saturated LQR of
+    the same design and raises ``fallback`` (the previous U is kept).
     """
 
     solves_optimisation = True
@@ -147,7 +177,8 @@ class PaperMpcController(DiscreteController):
     def __init__(
         self, *, design: Design, dt: float, horizon: int, W: float, newton_tolerance: float, newton_max_iterations: int
     ):
-        super().__init__(design=design, dt=dt)
+        super().__init__(dt=dt)
+        self._design = design
         self._mpc = PaperMpc(
             design=design,
             horizon=horizon,
@@ -163,11 +194,54 @@ class PaperMpcController(DiscreteController):
     def mpc(self) -> PaperMpc:
         return self._mpc
 
-    def _compute(self, context, x, discrete_state) -> float | None:
+    def _compute(self, context, x, discrete_state) -> Step:
         U_start = context.get_discrete_state(self._previous_U).get_value()
         U = self._mpc.solve(x, U_start)
         if not np.all(np.isfinite(U)):
-            return None
+            return Step(self._design.saturated_lqr(x), fallback=True)
         discrete_state.get_mutable_vector(self._previous_U).SetFromVector(U)
-        limit = self.design.torque_limit
-        return float(np.clip(U[0], -limit, limit))
+        limit = self._design.torque_limit
+        return Step(float(np.clip(U[0], -limit, limit)))
+
+
+def _build(config: PaperMpcConfig, *, design: Design, scenario) -> PaperMpcController:
+    return PaperMpcController(
+        design=design,
+        dt=scenario.dt,
+        horizon=config.horizon,
+        W=config.W,
+        newton_tolerance=config.newton_tolerance,
+        newton_max_iterations=config.newton_max_iterations,
+    )
+
+
+def _validate(config: PaperMpcConfig, *, scenario, label: str) -> None:
+    check_int(config.horizon, f"{label}.horizon", minimum=1)
+    check_positive(config.W, f"{label}.W")
+    check_positive(config.newton_tolerance, f"{label}.newton_tolerance")
+    check_int(config.newton_max_iterations, f"{label}.newton_max_iterations", minimum=1)
+
+
+def _describe(config: PaperMpcConfig, *, design: Design, scenario) -> str:
+    rho = design.spectral_radius(unconstrained_gain(design, horizon=config.horizon, W=config.W))
+    line = f"horizon {config.horizon}, C = I, no terminal cost, W = {config.W:g}: spectral radius {rho:.4f}."
+    if config.W != scenario.R:
+        try:
+            rho_same = design.spectral_radius(unconstrained_gain(design, horizon=config.horizon, W=float(scenario.R)))
+        except ValueError:
+            return line
+        line += f" With W = R = {scenario.R:g} (the paper's 'same parameters') it would be {rho_same:.4f}"
+        line += " (unstable)." if rho_same >= 1.0 else "."
+    return line
+
+
+KIND = ControllerKind(
+    name="mpc_paper",
+    config=PaperMpcConfig,
+    build=_build,
+    description="the paper's MPC: condensed F, G, C = I, no terminal cost, Newton-Raphson, weight W",
+    validate=_validate,
+    describe=_describe,
+    color="tab:green",
+    linestyle="-.",
+)

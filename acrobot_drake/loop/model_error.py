@@ -12,13 +12,38 @@ the URDF stays the one source of nominal values. Per link:
 The upright stays an equilibrium (every centre of mass stays on the link axis).
 """
 
-from __future__ import annotations
+import dataclasses
 
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import SpatialInertia
 
-from acrobot_drake.scenario import ModelErrorConfig
+from acrobot_drake.checks import check_vector
+from acrobot_drake.loop.bus import LoopBus, LoopFeature
 
+
+@dataclasses.dataclass
+class ModelErrorConfig:
+    """The simulated plant differs from the nominal URDF the controllers and
+    the filter are designed on. Factors are applied to the parsed plant's
+    parameters (MultibodyPlant context), per link [link 1, link 2]; 1 is nominal.
+
+    Attributes:
+        mass_scale: scales the link mass and its central inertia together (the
+            same shape, denser material).
+        com_scale: scales the joint-to-centre-of-mass distance Lc.
+        inertia_scale: scales the central rotational inertia only.
+    """
+
+    mass_scale: list[float] = dataclasses.field(default_factory=lambda: [1.0, 1.0])
+    com_scale: list[float] = dataclasses.field(default_factory=lambda: [1.0, 1.0])
+    inertia_scale: list[float] = dataclasses.field(default_factory=lambda: [1.0, 1.0])
+
+    @property
+    def is_nominal(self) -> bool:
+        return all(v == 1.0 for v in (*self.mass_scale, *self.com_scale, *self.inertia_scale))
+
+
+#: The URDF bodies of link 1 and link 2.
 LINK_BODIES: tuple[str, ...] = ("link1", "link2")
 
 
@@ -43,3 +68,17 @@ def apply_model_error(plant: MultibodyPlant, plant_context, config: ModelErrorCo
             mass=mass * scale_m, p_PScm_E=p_com * scale_c, I_SScm_E=central * (scale_m * scale_j)
         )
         body.SetSpatialInertiaInBodyFrame(plant_context, scaled)
+
+
+class ModelError(LoopFeature):
+    """Scenario field ``model_error``: set in the plant's Context before each run."""
+
+    fields = ("model_error",)
+
+    def validate(self, scenario) -> None:
+        error = scenario.model_error
+        for what in ("mass_scale", "com_scale", "inertia_scale"):
+            check_vector(getattr(error, what), f"model_error.{what}", 2, positive=True)
+
+    def configure(self, bus: LoopBus, root_context, scenario) -> None:
+        apply_model_error(bus.plant, bus.plant.GetMyMutableContextFromRoot(root_context), scenario.model_error)

@@ -6,12 +6,14 @@ A reading of the public state x = [q1, q1dot, q2, q2dot] (rad, rad/s) at t_k is:
 
 with delta = 2 pi / counts_per_revolution (no rounding when that is 0) and the
 angles wrapped to [-pi, pi]. Velocities are not measured. n_k is the k-th draw of
-a numpy Generator seeded from the scenario: draws are indexed by the sample
-number k = round(t_k / dt), so the noise does not depend on how often Drake
-evaluates the port.
+a numpy Generator seeded from the scenario (:func:`noise_samples`), drawn
+before the run and held as a numeric parameter of the system's Context (a
+sweep can set another seed's draws in a fresh Context without rebuilding);
+the reading at t_k uses sample k = round(t_k / dt), so the noise does not
+depend on how often Drake evaluates the port.
 """
 
-from __future__ import annotations
+import dataclasses
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
@@ -21,19 +23,35 @@ from acrobot_drake.state import ANGLE_INDICES
 _BLOCK = 1024  # noise samples drawn at a time
 
 
-class _NoiseSequence:
-    """n_0, n_1, ... (each (2,), rad) drawn in order from one Generator, kept."""
+def noise_samples(*, seed: int, std: float, count: int) -> np.ndarray:
+    """n_0 .. n_{count-1} (count, 2), rad: the encoders' noise, drawn in order
+    from ``numpy.random.default_rng(seed)`` in blocks of 1024 samples (the
+    draws are a function of the seed and the sample number only)."""
+    rng = np.random.default_rng(seed)
+    blocks = [std * rng.standard_normal((_BLOCK, 2)) for _ in range(-(-count // _BLOCK))]
+    return np.vstack(blocks)[:count] if blocks else np.zeros((0, 2))
 
-    def __init__(self, *, rng: np.random.Generator, std: float):
-        self._rng = rng
-        self._std = float(std)
-        self._draws = np.zeros((0, 2))
 
-    def __getitem__(self, k: int) -> np.ndarray:
-        while k >= self._draws.shape[0]:
-            block = self._std * self._rng.standard_normal((_BLOCK, 2))
-            self._draws = np.vstack([self._draws, block])
-        return self._draws[k]
+@dataclasses.dataclass
+class SensorConfig:
+    """The joint-angle encoders (used only when ``estimator.enabled``).
+
+    Only q1 and q2 are measured, once per control period at t_k; velocities are
+    not. A reading is ``wrap(delta * round((q + n) / delta))`` with n ~ N(0,
+    noise_std^2) drawn from the scenario's seed and delta = 2 pi /
+    counts_per_revolution (no quantisation if 0).
+
+    Attributes:
+        counts_per_revolution: encoder resolution, counts per 2 pi rad; 0 for
+            an unquantised reading.
+        noise_std: standard deviation of the additive Gaussian noise, rad.
+        delay_steps: 0 (the estimator at t_k gets the angles of t_k) or 1 (it
+            gets those of t_{k-1}; before the first sample the reading is 0).
+    """
+
+    counts_per_revolution: int = 0
+    noise_std: float = 0.0
+    delay_steps: int = 0
 
 
 def quantise(angles: np.ndarray, counts_per_revolution: int) -> np.ndarray:
@@ -63,7 +81,7 @@ class AngleEncoders(LeafSystem):
         counts_per_revolution: int,
         noise_std: float,
         delay_steps: int,
-        rng: np.random.Generator,
+        noise: np.ndarray,
     ):
         """
         Args:
@@ -71,14 +89,19 @@ class AngleEncoders(LeafSystem):
             counts_per_revolution: counts per 2 pi rad, or 0 for none.
             noise_std: additive noise standard deviation, rad.
             delay_steps: 0 or 1.
-            rng: the Generator the noise is drawn from (seeded by the scenario).
+            noise: (K, 2) the noise n_k of every sample the run reads, rad
+                (:func:`noise_samples`); a reading past sample K - 1 is an error.
         """
         super().__init__()
         if delay_steps not in (0, 1):
             raise ValueError(f"delay_steps must be 0 or 1, got {delay_steps!r}")
         self._dt = float(dt)
         self._counts = int(counts_per_revolution)
-        self._noise = _NoiseSequence(rng=rng, std=noise_std)
+        noise = np.asarray(noise, dtype=float)
+        if noise.ndim != 2 or noise.shape[1] != 2:
+            raise ValueError(f"noise must have shape (K, 2), got {noise.shape}")
+        self._samples = noise.shape[0]
+        self._noise_index = self.DeclareNumericParameter(BasicVector(noise.ravel()))
         self._x = self.DeclareVectorInputPort("x", 4)
         if delay_steps == 0:
             self.DeclareVectorOutputPort("y", 2, self._calc_now)
@@ -87,19 +110,22 @@ class AngleEncoders(LeafSystem):
             self.DeclareStateOutputPort("y", self._held)
             self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self._dt, offset_sec=0.0, update=self._sample)
 
-    def read(self, x: np.ndarray, k: int) -> np.ndarray:
-        """The reading (2,) of public state x at sample k, rad."""
+    def read(self, context, x: np.ndarray, k: int) -> np.ndarray:
+        """The reading (2,) of public state x at sample k, rad, with the noise of ``context``."""
+        if not 0 <= k < self._samples:
+            raise RuntimeError(f"encoder sample {k} read, but noise was drawn for samples 0..{self._samples - 1}")
+        noise = context.get_numeric_parameter(self._noise_index).value()
         q = np.asarray(x, dtype=float)[list(ANGLE_INDICES)]
-        y = quantise(q + self._noise[k], self._counts)
+        y = quantise(q + noise[2 * k : 2 * k + 2], self._counts)
         return y - 2.0 * np.pi * np.round(y / (2.0 * np.pi))  # wrapped to [-pi, pi]
 
     def _index(self, context) -> int:
         return int(round(context.get_time() / self._dt))
 
     def _calc_now(self, context, output: BasicVector) -> None:
-        output.SetFromVector(self.read(self._x.Eval(context), self._index(context)))
+        output.SetFromVector(self.read(context, self._x.Eval(context), self._index(context)))
 
     def _sample(self, context, discrete_state) -> None:
         discrete_state.get_mutable_vector(self._held).SetFromVector(
-            self.read(self._x.Eval(context), self._index(context))
+            self.read(context, self._x.Eval(context), self._index(context))
         )

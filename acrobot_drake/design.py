@@ -2,7 +2,7 @@
 
 ``J = sum_k x_k^T Q x_k + u_k^T R u_k`` minimised by ``u_k = -K x_k``, with
 ``K = (R + Bd^T S Bd)^-1 Bd^T S Ad`` and S the stabilising solution of the
-discrete algebraic Riccati equation (PAPER.md section 3.3).
+discrete algebraic Riccati equation (the paper's section 3.3).
 """
 
 from __future__ import annotations
@@ -13,7 +13,6 @@ import numpy as np
 from pydrake.systems.controllers import DiscreteTimeLinearQuadraticRegulator
 
 from acrobot_drake.linearization import LinearModel, upright_linear_model
-from acrobot_drake.scenario import Scenario
 
 
 def design_lqr(*, Ad: np.ndarray, Bd: np.ndarray, Q: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -84,7 +83,7 @@ class Design:
         return float(np.clip(u, -self.torque_limit, self.torque_limit))
 
 
-def design_for(scenario: Scenario) -> Design:
+def design_for(scenario) -> Design:
     """Linearises, discretises and designs the DLQR for a (validated) scenario."""
     model = upright_linear_model(scenario.dt)
     Q = scenario.Q_array

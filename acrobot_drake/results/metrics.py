@@ -12,14 +12,14 @@ Definitions (public state, SI units):
   (the scenario's) for every controller, so the numbers are comparable.
 - ``final_state_norm``: ||x(T)||_2 at the end time T (mixed rad and rad/s, as in
   the paper's state).
-- ``fallbacks``: steps where the controller fell back to saturated LQR.
+- ``fallbacks``: steps where the controller used its fallback policy.
 - ``solve_time_ms``: median, p99 and max of the controller's per-step wall
   time, ms (for controllers that solve an optimisation problem).
 - ``success``: the acrobot stays balanced: over the last ``SUCCESS_WINDOW_S``
   seconds of the run and at its end, |q1| and |q2| (wrapped to [-pi, pi]) stay
   within ``SUCCESS_BAND_RAD`` of upright.
 - ``stopped_at_s``: None, or the time the run was stopped because a joint
-  speed exceeded ``simulate.RUNAWAY_SPEED`` (the other metrics then cover only
+  speed exceeded ``acrobot_drake.loop.RUNAWAY_SPEED`` (the other metrics then cover only
   the steps completed).
 - ``torque_limit_fraction``: the fraction of steps whose applied |u| is at the
   torque limit (within 1e-6 relative); 0 without a limit.
@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from acrobot_drake.simulate import Trajectory
+from acrobot_drake.loop import Trajectory
 from acrobot_drake.state import ANGLE_INDICES, PUBLIC_STATE_NAMES, wrap_angles
 
 #: Fraction of the peak that bounds the settling band.

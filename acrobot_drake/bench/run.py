@@ -30,15 +30,20 @@ from pathlib import Path
 
 import numpy as np
 
-from acrobot_drake.compare import _OneLineParser, prepare
-from acrobot_drake.controllers import make_controller
-from acrobot_drake.lqr import Design
-from acrobot_drake.mpc import ActiveSetMpcProblem, MpcProblem, NaiveMpcProblem, ReferenceMpcProblem
-from acrobot_drake.peers import make_peers
-from acrobot_drake.scenario import ScenarioError, load_scenario, validate
-from acrobot_drake.simulate import simulate
+from acrobot_drake.bench.peers import make_peers
+from acrobot_drake.checks import ScenarioError
+from acrobot_drake.cli import OneLineParser, add_scenario_arguments, scenario_from_args
+from acrobot_drake.comparison import prepare
+from acrobot_drake.controllers import make_controller, resolve
+from acrobot_drake.design import Design
+from acrobot_drake.loop import simulate
+from acrobot_drake.qp import ActiveSetMpcProblem, MpcProblem, NaiveMpcProblem, ReferenceMpcProblem
+from acrobot_drake.scenario import validate
 
 DEFAULT_OUT = Path("results") / "bench"
+#: The benchmark's scenario unless --scenario says otherwise: the paper's
+#: experiment with a 3 N*m motor (saturated for the first ~0.8 s).
+DEFAULT_SCENARIO = "torque-limited"
 DEFAULT_SWEEP = (25, 50, 100, 200, 400, 800)
 #: |u - u_ref| that counts as a correct step, N*m (the issue's bound).
 CORRECT_TOLERANCE = 1e-6
@@ -55,13 +60,16 @@ class Candidate:
 
 
 class _FirstInput:
-    """Adapts a plan-returning problem (``solve -> U | None``) to u_0."""
+    """Adapts a plan-returning problem (``solve -> U | None``) to u_0; an
+    active-set problem is warm-started from its previous solve, as the
+    controller does (there from its Context)."""
 
     def __init__(self, problem):
         self._problem = problem
+        self._warm = isinstance(problem, ActiveSetMpcProblem)
 
     def solve(self, x0):
-        U = self._problem.solve(x0)
+        U = self._problem.solve(x0, self._problem.last_working) if self._warm else self._problem.solve(x0)
         return None if U is None else float(U[0])
 
 
@@ -85,6 +93,13 @@ def drake_candidates() -> list[Candidate]:
         Candidate("naive, rebuilt every step", "drake", lambda d, n: _FirstInput(NaiveMpcProblem(design=d, horizon=n))),
         Candidate("saturated LQR (floor)", "floor", lambda d, n: _SaturatedLqr(d)),
     ]
+
+
+def with_mpc(scenario, **changes):
+    """The scenario running only its ``mpc`` instance, with ``changes`` to that instance's config."""
+    _, config = resolve("mpc", scenario.controller_configs)
+    configs = {**scenario.controller_configs, "mpc": dataclasses.replace(config, **changes)}
+    return validate(dataclasses.replace(scenario, controllers=["mpc"], controller_configs=configs))
 
 
 def state_sequence(scenario, design: Design) -> np.ndarray:
@@ -122,7 +137,7 @@ def active_set_iterations(design: Design, horizon: int, states: np.ndarray) -> d
     problem = ActiveSetMpcProblem(design=design, horizon=horizon)
     counts: dict[str, int] = {}
     for x in states:
-        problem.solve(x)
+        problem.solve(x, problem.last_working)
         key = str(problem.last_iterations)
         counts[key] = counts.get(key, 0) + 1
     return {
@@ -217,7 +232,7 @@ def run_benchmark(
     log=print,
 ) -> dict:
     """Runs the whole benchmark and returns its figures (see the module docstring)."""
-    design, _ = prepare(dataclasses.replace(scenario, controllers=["lqr"]))
+    scenario, design, _ = prepare(with_mpc(scenario, horizon=horizon, formulation="active_set", terminal_cost="dare"))
     log(f"state sequence: closed-loop mpc, {scenario.duration:g} s, torque limit {scenario.torque_limit:g} N*m")
     states = state_sequence(scenario, design)
     report = {
@@ -276,9 +291,7 @@ def run_benchmark(
     if closed_loop:
         report["closed_loop"] = []
         for formulation in ("active_set", "sparse"):
-            sc = dataclasses.replace(
-                scenario, mpc=dataclasses.replace(scenario.mpc, formulation=formulation, horizon=horizon)
-            )
+            sc = with_mpc(scenario, formulation=formulation, horizon=horizon)
             controller = make_controller("mpc", design=design, scenario=sc)
             log(f"closed loop: mpc ({formulation}), {sc.duration:g} s simulated")
             start = time.perf_counter()
@@ -423,7 +436,7 @@ def _positive_int(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _OneLineParser(
+    parser = OneLineParser(
         prog="python -m acrobot_drake.bench",
         description=(
             "Time the MPC's formulations (this project's active set, Drake's sparse baseline, the naive "
@@ -434,15 +447,9 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="Writes bench.json, bench.md and horizon_sweep.png into --out. Peers: pip install -e '.[bench]'.",
     )
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR", help=f"output folder ({DEFAULT_OUT})")
-    parser.add_argument("--scenario", metavar="FILE", help="scenario YAML or shipped name (default: paper)")
-    parser.add_argument(
-        "--torque-limit",
-        type=float,
-        default=3.0,
-        metavar="NM",
-        help="|u| limit, N*m (default 3: saturated for the first ~0.8 s from the paper's x0)",
+    add_scenario_arguments(
+        parser, horizon_help="horizon N of the MPC QP (default: the scenario's mpc horizon, 200 in every shipped one)"
     )
-    parser.add_argument("--horizon", type=_positive_int, default=200, metavar="N", help="horizon N (default 200)")
     parser.add_argument("--repeats", type=_positive_int, default=3, metavar="R", help="passes over the states (3)")
     parser.add_argument(
         "--sweep",
@@ -463,17 +470,17 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.scenario is None:
+        args.scenario = DEFAULT_SCENARIO
     try:
-        scenario = load_scenario(args.scenario)
-        if math.isnan(args.torque_limit) or args.torque_limit <= 0:
-            raise ScenarioError(f"--torque-limit must be > 0 N*m, got {args.torque_limit!r}")
-        scenario = dataclasses.replace(
-            scenario,
-            torque_limit=args.torque_limit,
-            name=f"{scenario.name} (torque_limit={args.torque_limit:g})",
-            mpc=dataclasses.replace(scenario.mpc, horizon=args.horizon, formulation="active_set", terminal_cost="dare"),
-        )
-        validate(scenario)
+        scenario = scenario_from_args(args)
+        if not math.isfinite(scenario.torque_limit):
+            raise ScenarioError(
+                f"scenario {scenario.name!r} has no torque limit, so the MPC is the LQR and there is nothing to "
+                "benchmark; give --torque-limit NM"
+            )
+        _, mpc_config = resolve("mpc", scenario.controller_configs)
+        horizon = args.horizon if args.horizon is not None else mpc_config.horizon
     except ScenarioError as e:
         print(f"{parser.prog}: error: {e}", file=sys.stderr)
         return 2
@@ -491,7 +498,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         report = run_benchmark(
             scenario=scenario,
-            horizon=args.horizon,
+            horizon=horizon,
             repeats=args.repeats,
             sweep=() if args.no_sweep else args.sweep,
             sweep_stride=args.sweep_stride,

@@ -15,7 +15,8 @@ import numpy as np
 matplotlib.use("Agg")  # files only; no display is needed or assumed.
 import matplotlib.pyplot as plt  # noqa: E402
 
-from acrobot_drake.simulate import Trajectory  # noqa: E402
+from acrobot_drake.controllers import style_of  # noqa: E402
+from acrobot_drake.loop import Trajectory  # noqa: E402
 from acrobot_drake.state import ANGLE_INDICES, PUBLIC_STATE_NAMES, PUBLIC_STATE_UNITS  # noqa: E402
 
 _TITLES = {
@@ -26,19 +27,11 @@ _TITLES = {
     "u": "Elbow torque u (held over each control period)",
 }
 _SYMBOLS = {"q1": "q1", "q1dot": "q̇1", "q2": "q2", "q2dot": "q̇2", "u": "u"}
-_STYLES = {
-    "lqr": {"color": "tab:blue", "linestyle": "-"},
-    "mpc": {"color": "tab:orange", "linestyle": "--"},
-    "mpc_paper": {"color": "tab:green", "linestyle": "-."},
-    "passive": {"color": "tab:gray", "linestyle": ":"},
-}
-
-
 def controller_colour(name: str, index: int = 0) -> tuple[float, float, float]:
-    """The RGB colour (each in [0, 1]) of a controller, the same in every figure
-    and viewer; a name without a style takes tab10's colour number ``index``."""
-    colour = _STYLES.get(name, {}).get("color", f"C{index % 10}")
-    return tuple(float(c) for c in matplotlib.colors.to_rgb(colour))
+    """The RGB colour (each in [0, 1]) of a controller instance, the same in
+    every figure and viewer: its kind's colour for a kind's default instance,
+    else tab10's colour number ``index`` (its place in the run)."""
+    return tuple(float(c) for c in matplotlib.colors.to_rgb(style_of(name, index)["color"]))
 
 
 #: The file names :func:`write_figures` produces.
@@ -47,14 +40,12 @@ FIGURE_FILES: tuple[str, ...] = tuple(f"{name}.png" for name in (*PUBLIC_STATE_N
 
 def _figure(signal: str, unit: str, series, subtitle: str):
     fig, ax = plt.subplots(figsize=(8, 4.2), dpi=110)
-    for label, t, y, drawstyle in series:
-        if label.endswith(" estimate"):
+    for label, index, t, y, drawstyle in series:
+        style = style_of(label, index)
+        if drawstyle == "estimate":
             # Same colour as its controller, thin and dotted: x̂ beside x.
-            colour = _STYLES.get(label.removesuffix(" estimate"), {}).get("color")
-            style = {"color": colour, "linestyle": ":", "alpha": 0.9}
-            ax.plot(t, y, label=label.replace(" estimate", " x̂"), drawstyle=drawstyle, linewidth=1.0, **style)
+            ax.plot(t, y, label=f"{label} x̂", linewidth=1.0, color=style["color"], linestyle=":", alpha=0.9)
             continue
-        style = _STYLES.get(label, {})
         ax.plot(t, y, label=label, drawstyle=drawstyle, linewidth=1.6, **style)
     ax.axhline(0.0, color="black", linewidth=0.6)
     ax.set_xlabel("time t (s)")
@@ -81,16 +72,16 @@ def write_figures(trajectories: dict[str, Trajectory], folder: Path, *, subtitle
     paths = []
     for i, (name, unit) in enumerate(zip(PUBLIC_STATE_NAMES, PUBLIC_STATE_UNITS, strict=True)):
         series = []
-        for label, tr in trajectories.items():
+        for index, (label, tr) in enumerate(trajectories.items()):
             t, y = _break_wraps(tr.t, tr.x[:, i]) if i in ANGLE_INDICES else (tr.t, tr.x[:, i])
-            series.append((label, t, y, "default"))
+            series.append((label, index, t, y, "default"))
             if tr.x_hat is not None:
                 # The estimate the controller used, next to the true state.
                 t, y = _break_wraps(tr.t, tr.x_hat[:, i]) if i in ANGLE_INDICES else (tr.t, tr.x_hat[:, i])
-                series.append((f"{label} estimate", t, y, "default"))
+                series.append((label, index, t, y, "estimate"))
         paths.append(_save(_figure(name, unit, series, subtitle), folder / f"{name}.png"))
     # u_k is held on [t_k, t_k + dt): a step plot drawn from each sample forward.
-    series = [(label, tr.t, tr.u, "steps-post") for label, tr in trajectories.items()]
+    series = [(label, i, tr.t, tr.u, "steps-post") for i, (label, tr) in enumerate(trajectories.items())]
     paths.append(_save(_figure("u", "N·m", series, subtitle), folder / "u.png"))
     return paths
 

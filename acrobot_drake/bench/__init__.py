@@ -1,0 +1,1 @@
+"""``python -m acrobot_drake.bench``: every MPC formulation and peer on the same QP states (:mod:`.run`)."""

@@ -1,0 +1,5 @@
+import sys
+
+from acrobot_drake.bench.run import main
+
+sys.exit(main())
