@@ -37,12 +37,16 @@ def controllers_help() -> str:
     return "; ".join(f"{name}: {kind.description}" for name, kind in KINDS.items())
 
 
-def add_scenario_arguments(parser: argparse.ArgumentParser, *, horizon_help: str | None = None) -> None:
-    """--scenario, --scenario-text, --x0, --duration, --dt, --horizon, --torque-limit, --controllers."""
+def add_scenario_arguments(
+    parser: argparse.ArgumentParser, *, horizon_help: str | None = None, controllers: bool = True
+) -> None:
+    """--scenario, --scenario-text, --x0, --duration, --dt, --horizon, --torque-limit and (unless
+    ``controllers`` is false, for a tool that picks its own) --controllers."""
     parser.add_argument(
         "--scenario",
         metavar="NAME_OR_FILE",
-        help="a shipped scenario name (see --list-scenarios) or a scenario YAML file; options below override it",
+        help="a shipped scenario name (`python -m acrobot_drake.compare --list-scenarios` lists them) or a "
+        "scenario YAML file; the options below override it",
     )
     parser.add_argument(
         "--scenario-text",
@@ -71,6 +75,8 @@ def add_scenario_arguments(parser: argparse.ArgumentParser, *, horizon_help: str
     parser.add_argument(
         "--torque-limit", type=float, metavar="NM", help="|u| limit in N*m, 'inf' for none (default: the scenario's)"
     )
+    if not controllers:
+        return
     parser.add_argument(
         "--controllers",
         type=controller_list,
@@ -116,7 +122,7 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
     for field, value in flags.items():
         if value is not None:
             overrides[field] = list(value) if field == "x0" else value
-    if args.controllers is not None:
+    if getattr(args, "controllers", None) is not None:
         overrides["controllers"] = args.controllers
     changed = [f for f in ("x0", "duration", "dt", "torque_limit", "horizon") if getattr(args, f) is not None]
     if changed:

@@ -61,7 +61,7 @@ def urdf_parameters() -> dict:
 
 
 class PaperModel:
-    """The paper's equations of motion (PAPER.md section 2), written out here
+    """The paper's equations of motion (its section 2, docs/paper.md), written out here
     independently of the package, for the tests to check the URDF plant against.
     State in the paper's order [q1, q1dot, q2, q2dot]."""
 

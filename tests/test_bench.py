@@ -40,7 +40,7 @@ def test_every_drake_formulation_agrees_with_the_reference(short_report):
     iterations = short_report["active_set_iterations"]
     assert iterations["safeguard_solves"] == 0
     assert sum(iterations["per_state"].values()) == short_report["states"]
-    # The project's formulation: every step within the 1e-6 N*m.
+    # The project's formulation: every step within the project's 1e-6 N*m bound.
     fast = rows["active_set (this project)"]
     assert fast["successes"] == fast["steps"] == fast["within_tolerance"]
     # Clarabel at its default tolerances: within 1e-4 N*m (measured ~2e-5 at N = 200).

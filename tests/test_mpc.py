@@ -182,7 +182,7 @@ def test_paper_mpc_equals_the_sparse_mathematical_program_with_no_terminal_cost(
 
 
 def test_paper_mpc_with_W_equal_R_is_unstable_and_W_0_01_is_stable(design):
-    # The reproduction's central fact (PAPER.md): on the Spong parameters the
+    # The reproduction's central fact (docs/reproduction.md): on the Spong parameters the
     # paper's MPC with W = R = 1 has closed-loop spectral radius > 1.
     def rho(W):
         gain = PaperMpc(design=design, horizon=200, W=W, newton_tolerance=1e-8, newton_max_iterations=10).linear_gain()

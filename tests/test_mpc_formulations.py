@@ -58,7 +58,7 @@ def test_the_states_exercise_the_limit_and_the_interior(reference):
 
 
 def test_active_set_matches_the_reference_to_1e_6_on_every_state(limited, states, reference):
-    # The tolerance, 1e-6 N*m, on the whole plan. Both sides are exact
+    # The project's exactness bound, 1e-6 N*m, on the whole plan. Both sides are exact
     # KKT solutions in different variables; measured agreement ~1e-9 or better.
     problem = ActiveSetMpcProblem(design=limited, horizon=N)
     for j, (x, U_ref) in enumerate(zip(states, reference, strict=True)):
@@ -150,7 +150,7 @@ def test_safeguard_solve_takes_over_when_the_active_set_gives_up(limited, states
 def test_closed_loop_active_set_and_sparse_formulations_give_the_same_run(scenario, limited):
     # 2 s under the 3 N*m limit: saturated start, then the approach, against
     # the reference solve in the loop. Per step the two agree to ~1e-10 N*m
-    # (measured 3e-11); 1e-6 N*m (the bound) and 1e-8 in the state
+    # (measured 3e-11); 1e-6 N*m (the project's bound) and 1e-8 in the state
     # (rad, rad/s) leave room for the integrator's error control to amplify
     # it at the exit from saturation.
     sc = dataclasses.replace(scenario, torque_limit=LIMIT, duration=2.0)

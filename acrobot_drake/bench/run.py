@@ -45,7 +45,7 @@ DEFAULT_OUT = Path("results") / "bench"
 #: experiment with a 3 N*m motor (saturated for the first ~0.8 s).
 DEFAULT_SCENARIO = "torque-limited"
 DEFAULT_SWEEP = (25, 50, 100, 200, 400, 800)
-#: |u - u_ref| that counts as a correct step, N*m (the issue's bound).
+#: |u - u_ref| that counts as a correct step, N*m (the exactness bound the project holds the MPC to).
 CORRECT_TOLERANCE = 1e-6
 
 
@@ -447,8 +447,11 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="Writes bench.json, bench.md and horizon_sweep.png into --out. Peers: pip install -e '.[bench]'.",
     )
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR", help=f"output folder ({DEFAULT_OUT})")
+    # The scenario: by default DEFAULT_SCENARIO; every value is the scenario's unless a flag sets it.
     add_scenario_arguments(
-        parser, horizon_help="horizon N of the MPC QP (default: the scenario's mpc horizon, 200 in every shipped one)"
+        parser,
+        horizon_help="horizon N of the MPC QP (default: the scenario's mpc horizon, 200 in every shipped one)",
+        controllers=False,
     )
     parser.add_argument("--repeats", type=_positive_int, default=3, metavar="R", help="passes over the states (3)")
     parser.add_argument(
@@ -467,20 +470,30 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def bench_scenario(args: argparse.Namespace):
+    """(scenario, horizon) the benchmark runs: the scenario's own values unless
+    a flag was given (DEFAULT_SCENARIO when no --scenario).
+
+    Raises:
+        ScenarioError: a bad value, or a scenario with no torque limit.
+    """
+    if args.scenario is None:
+        args = argparse.Namespace(**{**vars(args), "scenario": DEFAULT_SCENARIO})
+    scenario = scenario_from_args(args)
+    if not math.isfinite(scenario.torque_limit):
+        raise ScenarioError(
+            f"scenario {scenario.name!r} has no torque limit, so the MPC is the LQR and there is nothing to "
+            "benchmark; give --torque-limit NM"
+        )
+    _, mpc_config = resolve("mpc", scenario.controller_configs)
+    return scenario, (args.horizon if args.horizon is not None else mpc_config.horizon)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    if args.scenario is None:
-        args.scenario = DEFAULT_SCENARIO
     try:
-        scenario = scenario_from_args(args)
-        if not math.isfinite(scenario.torque_limit):
-            raise ScenarioError(
-                f"scenario {scenario.name!r} has no torque limit, so the MPC is the LQR and there is nothing to "
-                "benchmark; give --torque-limit NM"
-            )
-        _, mpc_config = resolve("mpc", scenario.controller_configs)
-        horizon = args.horizon if args.horizon is not None else mpc_config.horizon
+        scenario, horizon = bench_scenario(args)
     except ScenarioError as e:
         print(f"{parser.prog}: error: {e}", file=sys.stderr)
         return 2

@@ -1,4 +1,4 @@
-"""The paper's reported results (PAPER.md, section 4), as data, and how each maps
+"""The paper's reported results (its section 4; docs/paper.md), as data, and how each maps
 onto this project's metrics.
 
 Le et al., "A Survey of LQE and MPC Discrete-Control for Acrobot", Robotica &

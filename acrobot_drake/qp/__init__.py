@@ -23,7 +23,7 @@ weighted like every other stage). Three formulations of this one QP:
 ``naive`` (:class:`NaiveMpcProblem`)
     The sparse program rebuilt from scratch at every step (for the benchmark).
 
-FINDINGS.md measured that the plain condensed (U only) form has cond(H) ~ 6e10
+It was measured here (docs/benchmark.md) that the plain condensed (U only) form has cond(H) ~ 6e10
 at N = 200, and OSQP, Clarabel and SCS then return wrong inputs while reporting
 success; none of the three formulations here is that one.
 
