@@ -13,6 +13,9 @@ from acrobot_drake.design import design_for
 from acrobot_drake.qp import ReferenceMpcProblem
 from acrobot_drake.scenario import Scenario
 
+# Real processes, a browser or the whole benchmark: minutes on a busy machine.
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def short_report():

@@ -26,6 +26,7 @@ def cli_run(tmp_path_factory):
     return out, proc
 
 
+@pytest.mark.slow
 def test_cli_writes_exactly_the_documented_files(cli_run):
     out, proc = cli_run
     assert proc.returncode == 0, proc.stderr
@@ -108,6 +109,7 @@ def test_bad_input_exits_2_with_one_line_and_writes_nothing(case, tmp_path, caps
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_bad_input_exit_status_from_a_real_process(tmp_path):
     proc = subprocess.run(
         [sys.executable, "-m", "acrobot_drake.compare", "--out", str(tmp_path / "o"), "--dt", "-1"],
@@ -129,6 +131,7 @@ def test_help_explains_the_controllers_and_files(capsys):
         assert word in text
 
 
+@pytest.mark.slow
 def test_analysis_scripts_read_the_results_folder(cli_run):
     # analysis/ reads a results folder only. Facts of the 0.3 s, 4 N*m run: the
     # LQR asks 5.5 N*m at t = 0, so it starts at the +4 N*m limit; the reproduction
@@ -208,6 +211,7 @@ def test_scenarios_table_rejects_an_unknown_scenario(tmp_path, capsys):
     assert not (tmp_path / "t").exists()
 
 
+@pytest.mark.slow
 def test_scenarios_table_rows_come_from_the_metrics(paper_runs):
     from acrobot_drake.scenarios_table import format_table
 

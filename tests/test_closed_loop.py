@@ -113,6 +113,7 @@ def test_fallback_steps_are_logged_and_counted_with_the_policy_torque(scenario, 
     assert np.abs(tr.u).max() == 4.0  # the clip was active at the start
 
 
+@pytest.mark.slow
 def test_torque_limited_runs_respect_the_limit_and_mpc_beats_saturated_lqr(scenario):
     # With |u| <= 3 N*m (the LQR wants 5.5 N*m at t = 0) both balance, the
     # MPC's constrained plan costs less than clipped LQR (measured here 888 vs

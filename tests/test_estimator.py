@@ -77,6 +77,7 @@ def test_error_dynamics_are_stable(kalman):
     )
 
 
+@pytest.mark.slow
 def test_measured_error_covariance_matches_the_predicted_one(fast_kalman, design):
     """On x_{k+1} = Ad x_k + Bd u_k + w_k, y_k = C x_k + v_k with the filter's own
     W and V, LQG feedback u_k = -K x̂_k, the error of the filter's output has the

@@ -22,6 +22,9 @@ from acrobot_drake.controllers import make_controller
 from acrobot_drake.loop import simulate
 from acrobot_drake.results.plots import controller_colour
 
+# Real processes, a browser or the whole benchmark: minutes on a busy machine.
+pytestmark = pytest.mark.slow
+
 LINKS = ("base", "link1", "link2")
 
 

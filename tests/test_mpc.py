@@ -67,6 +67,7 @@ def test_each_pinned_solver_gives_the_lqr_input_at_the_papers_x0(design, scenari
     assert abs(U[0] - (-(design.K @ scenario.x0_array)[0])) < 1e-4
 
 
+@pytest.mark.slow
 def test_torque_limited_mpc_never_exceeds_the_limit_and_beats_clipped_lqr(design, scenario):
     # Closed loop on the discrete linear model from the paper's x0 with a 3 N*m
     # limit (the LQR asks for 5.5 N*m at the start). Facts checked:
@@ -141,6 +142,7 @@ def test_prediction_matrices_reproduce_a_rollout(design):
     np.testing.assert_allclose(F @ x0 + G @ U, np.concatenate(Y), rtol=1e-10, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_paper_newton_iteration_equals_a_direct_solve_of_the_same_qp(design):
     # The same QP solved by QR least squares: min ||Qbar^1/2 (F x + G U)||^2 +
     # W ||U||^2, whose matrix has cond ~ sqrt(cond H), so it is the accurate

@@ -147,6 +147,7 @@ def test_safeguard_solve_takes_over_when_the_active_set_gives_up(limited, states
     assert np.abs(U - ref).max() <= 1e-6
 
 
+@pytest.mark.slow
 def test_closed_loop_active_set_and_sparse_formulations_give_the_same_run(scenario, limited):
     # 2 s under the 3 N*m limit: saturated start, then the approach, against
     # the reference solve in the loop. Per step the two agree to ~1e-10 N*m

@@ -127,6 +127,7 @@ def test_same_seed_same_logs_bit_for_bit_other_seed_other_noise(design):
     assert np.abs(a.x - c.x).max() > 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scenario_name", ["realistic", "torque-limited"])
 def test_no_applied_torque_exceeds_the_limit_for_any_controller(scenario_name):
     sc = load_scenario(scenario_name)
@@ -138,6 +139,7 @@ def test_no_applied_torque_exceeds_the_limit_for_any_controller(scenario_name):
     assert max(comparison.metrics[n]["torque_limit_fraction"] for n in ("lqr", "mpc", "mpc_paper")) > 0
 
 
+@pytest.mark.slow
 def test_push_mpc_recovers_where_saturated_lqr_falls():
     # The documented case (README, scenario `push`): a 3 N*m, 0.1 s push on
     # link 1 with a 4 N*m motor. The MPC plans around the limit and recovers;
@@ -152,6 +154,7 @@ def test_push_mpc_recovers_where_saturated_lqr_falls():
     assert np.abs(lqr.u - mpc.u).max() > 1.0
 
 
+@pytest.mark.slow
 def test_a_push_that_throws_the_acrobot_is_reported_as_failed():
     # No torque limit and a 0.2 s, 40 N*m push on link 2: the LQR loses the
     # acrobot; the run is reported as a failure, never raised.

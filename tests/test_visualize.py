@@ -20,6 +20,9 @@ from acrobot_drake.compare import main, run_comparison, write_results
 from acrobot_drake.results.plots import controller_colour
 from acrobot_drake.state import to_public
 
+# Real processes, a browser or the whole benchmark: minutes on a busy machine.
+pytestmark = pytest.mark.slow
+
 SHOWN = ("lqr", "mpc", "mpc_paper")
 
 
