@@ -12,17 +12,79 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import os
+import re
+import signal
+import sys
+from collections.abc import Callable
+from pathlib import Path
 
 from acrobot_drake.checks import ScenarioError
 from acrobot_drake.controllers import KINDS
 from acrobot_drake.scenario import Scenario, load_scenario, merge_yaml, named_scenarios, validate, with_horizon
 
+#: What argparse takes for a negative number rather than an option: it knows
+#: only -1 and -.5, so ``--x0 -1e-3 0 0 0`` or ``--torque-limit -inf`` would be
+#: read as unknown options; these are numbers (a value is then checked as one).
+_NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE)
+
 
 class OneLineParser(argparse.ArgumentParser):
-    """argparse, but a usage error is one line on stderr and exit status 2."""
+    """argparse, but a usage error is one line on stderr and exit status 2, and
+    every number a user can type (``-1e-3``, ``-inf``) is parsed as a value."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        # argparse keeps this pattern as an attribute of the parser (since
+        # Python 2.7); widening it is the documented behaviour's only knob.
+        self._negative_number_matcher = _NEGATIVE_NUMBER
 
     def error(self, message: str):
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def output_folder(text: str) -> Path:
+    """An --out value: a non-empty path (``--out ''`` would mean the current folder)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("--out must name a folder, got an empty string")
+    return Path(text)
+
+
+class Terminated(BaseException):
+    """SIGTERM, raised where the program is, so that every ``finally`` cleans up."""
+
+
+def run_tool(main: Callable[[list[str] | None], int], argv: list[str] | None = None, *, prog: str) -> int:
+    """Runs a tool's ``main`` under the project's process conventions.
+
+    SIGINT and SIGTERM end it with one line on stderr and exit status 130 and
+    143 (staging folders are removed on the way out, so an earlier result is
+    untouched); a closed stdout (``| head``) ends it quietly with 141; text
+    that the terminal's encoding cannot show is escaped, never an error.
+    """
+    for stream in (sys.stdout, sys.stderr):
+        if hasattr(stream, "reconfigure"):
+            stream.reconfigure(errors="backslashreplace")
+
+    def terminate(signum, frame):
+        raise Terminated()
+
+    previous = signal.signal(signal.SIGTERM, terminate)
+    try:
+        return main(argv)
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted (Ctrl-C); nothing half-written was left", file=sys.stderr)
+        return 130
+    except Terminated:
+        print(f"{prog}: terminated (SIGTERM); nothing half-written was left", file=sys.stderr)
+        return 143
+    except BrokenPipeError:
+        # The reader went away (e.g. `| head -1`): say nothing more on stdout.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def controller_list(text: str) -> list[str]:
@@ -74,6 +136,12 @@ def add_scenario_arguments(
     )
     parser.add_argument(
         "--torque-limit", type=float, metavar="NM", help="|u| limit in N*m, 'inf' for none (default: the scenario's)"
+    )
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="run a request beyond the work limits (steps, horizon, memory, frames: see acrobot_drake/budget.py) "
+        "anyway, printing the estimate",
     )
     if not controllers:
         return

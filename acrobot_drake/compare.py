@@ -27,11 +27,19 @@ import sys
 from pathlib import Path
 
 from acrobot_drake import viz
+from acrobot_drake.budget import check_budget, estimate
 from acrobot_drake.checks import ScenarioError
-from acrobot_drake.cli import OneLineParser, add_scenario_arguments, format_scenario_list, scenario_from_args
+from acrobot_drake.cli import (
+    OneLineParser,
+    add_scenario_arguments,
+    format_scenario_list,
+    output_folder,
+    run_tool,
+    scenario_from_args,
+)
 from acrobot_drake.comparison import Comparison, run_comparison
 from acrobot_drake.results.report import format_report
-from acrobot_drake.results.writer import write_results
+from acrobot_drake.results.writer import COMPARE_SIGNATURE, check_output_folder, write_results
 
 __all__ = ["Comparison", "build_parser", "main", "run_comparison", "write_results"]
 
@@ -56,7 +64,12 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     parser.add_argument(
-        "--out", type=Path, default=DEFAULT_OUT, metavar="DIR", help=f"output folder (default {DEFAULT_OUT})"
+        "--out",
+        type=output_folder,
+        default=DEFAULT_OUT,
+        metavar="DIR",
+        help=f"output folder (default {DEFAULT_OUT}), replaced as a whole by each complete run; it must be new, "
+        "empty or an earlier result",
     )
     parser.add_argument(
         "--list-scenarios", action="store_true", help="print the shipped scenarios, one line each, and exit"
@@ -128,19 +141,26 @@ def main(argv: list[str] | None = None) -> int:
     if args.list_scenarios:
         print(format_scenario_list())
         return 0
+    html = args.html
+    if html is None and (args.meldis or args.meshcat):
+        html = Path(args.out) / viz.REPLAY_HTML
     try:
+        # Everything a bad request can be refused for, before anything is built.
         scenario = scenario_from_args(args)
-    except ScenarioError as e:
-        print(f"{prog}: error: {e}", file=sys.stderr)
-        return 2
-    if args.animation is not None:
-        try:
+        frames = None
+        if args.animation is not None:
             viz.check_animation_target(args.animation)
             if not (math.isfinite(args.animation_fps) and args.animation_fps > 0):
-                raise ValueError(f"--animation-fps must be > 0, got {args.animation_fps!r}")
-        except ValueError as e:
-            print(f"{prog}: error: {e}", file=sys.stderr)
-            return 2
+                raise ScenarioError(f"--animation-fps must be finite and > 0, got {args.animation_fps!r}")
+            frames = viz.animation_frame_count(scenario.num_steps * scenario.dt, args.animation_fps)
+        check_budget(estimate(scenario, frames=frames), force=args.force, prog=prog)
+        check_output_folder(args.out, signature=COMPARE_SIGNATURE)
+        for option, path in (("--html", html), ("--animation", args.animation)):
+            if path is not None and Path(path).is_dir():
+                raise ScenarioError(f"{option} {str(path)!r} is a folder; name a file")
+    except (ScenarioError, ValueError) as e:
+        print(f"{prog}: error: {e}", file=sys.stderr)
+        return 2
     meldis_lcm = meshcat = None
     if args.meldis:
         from pydrake.lcm import DrakeLcm
@@ -159,9 +179,6 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{prog}: error: cannot start Meshcat for --meshcat: {e}", file=sys.stderr)
             return 2
         print(f"Meshcat: open {meshcat.web_url()} in a browser", file=sys.stderr, flush=True)
-    html = args.html
-    if html is None and (args.meldis or args.meshcat):
-        html = Path(args.out) / viz.REPLAY_HTML
     try:
         # prepare() inside raises ScenarioError before anything runs or is written.
         comparison = run_comparison(scenario=scenario, progress=True)
@@ -180,8 +197,14 @@ def main(argv: list[str] | None = None) -> int:
         )
     try:
         paths = write_results(comparison, args.out, plots=not args.no_plots, extras=extras)
+    except ScenarioError as e:
+        print(f"{prog}: error: {e}; nothing was changed", file=sys.stderr)
+        return 2
     except Exception as e:
-        print(f"{prog}: error: cannot write results to {str(args.out)!r}: {type(e).__name__}: {e}", file=sys.stderr)
+        print(
+            f"{prog}: error: cannot write results to {str(args.out)!r} (nothing was changed): {type(e).__name__}: {e}",
+            file=sys.stderr,
+        )
         return 1
     print(format_report(comparison))
     in_out = [p.name for p in paths if p.parent == Path(args.out)]
@@ -201,4 +224,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_tool(main, prog="python -m acrobot_drake.compare"))

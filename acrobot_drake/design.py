@@ -32,12 +32,15 @@ def design_lqr(*, Ad: np.ndarray, Bd: np.ndarray, Q: np.ndarray, R: np.ndarray) 
             requires. Checked here because Drake's own check ends the
             interpreter (SystemExit) instead of raising an error.
     """
-    _check_riccati_conditions(Ad=Ad, Bd=Bd, Q=Q)
+    check_riccati_conditions(Ad=Ad, Bd=Bd, Q=Q)
     K, S = DiscreteTimeLinearQuadraticRegulator(Ad, Bd, Q, R)
-    return np.asarray(K), np.asarray(S)
+    K, S = np.asarray(K), np.asarray(S)
+    if not (np.all(np.isfinite(K)) and np.all(np.isfinite(S))):
+        raise ValueError("the Riccati solution is not finite (weights too extreme)")
+    return K, S
 
 
-def _check_riccati_conditions(*, Ad: np.ndarray, Bd: np.ndarray, Q: np.ndarray) -> None:
+def check_riccati_conditions(*, Ad: np.ndarray, Bd: np.ndarray, Q: np.ndarray) -> None:
     """PBH tests on every mode with |lambda| >= 1: Q must see it (detectability)
     and Bd must reach it (stabilisability)."""
     scale_q = max(float(np.abs(Q).max()), 1e-300)

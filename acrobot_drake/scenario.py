@@ -17,10 +17,12 @@ public order ``[q1, q1dot, q2, q2dot]`` (rad, rad/s, rad, rad/s).
 
 import dataclasses
 import math
+import typing
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
+import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 from acrobot_drake import controllers as controller_registry
@@ -45,6 +47,14 @@ __all__ = [
     "named_scenarios",
     "validate",
 ]
+
+
+#: Bounds of integrator_accuracy (dimensionless).
+MIN_INTEGRATOR_ACCURACY, MAX_INTEGRATOR_ACCURACY = 1e-12, 1e-1
+#: |q1|, |q2| of x0 at most this, rad (angles are wrapped; a larger start is a typo).
+MAX_INITIAL_ANGLE = 100.0
+#: Largest magnitude of Q's entries and of R (and 1 / this the smallest R).
+MAX_WEIGHT = 1e12
 
 
 def _default_Q() -> list[list[float]]:
@@ -170,7 +180,58 @@ def merge_yaml(scenario: Scenario, text: str) -> Scenario:
     return _load(text, defaults=scenario, where="--scenario-text")
 
 
+class _StrictLoader(yaml.SafeLoader):
+    """Plain YAML with two changes: a key given twice in one mapping is an
+    error, and Drake's type tags (``!MpcConfig``) read as plain mappings."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise ScenarioError(f"key {key!r} is given twice (line {key_node.start_mark.line + 1})")
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+_StrictLoader.add_multi_constructor("!", lambda loader, suffix, node: loader.construct_mapping(node))
+
+
+def _shape_errors(data: dict, schema) -> None:
+    """Names a top-level value of the wrong shape (a list where a number goes,
+    a number where a list or a mapping goes), before Drake's loader gives a
+    message that does not name it."""
+    for field in dataclasses.fields(schema):
+        if field.name not in data:
+            continue
+        value, kind = data[field.name], typing.get_origin(field.type) or field.type
+        if kind is list and not isinstance(value, list):
+            raise ScenarioError(f"{field.name} must be a list, got {value!r}")
+        if kind is dict and not isinstance(value, dict):
+            raise ScenarioError(f"{field.name} must be a mapping (name: config), got {value!r}")
+        if dataclasses.is_dataclass(kind) and not isinstance(value, dict):
+            raise ScenarioError(f"{field.name} must be a mapping of its fields, got {value!r}")
+        if kind in (float, int) and isinstance(value, (list, dict)):
+            raise ScenarioError(f"{field.name} must be a number, got {value!r}")
+        if kind is str and isinstance(value, (list, dict)):
+            raise ScenarioError(f"{field.name} must be text, got {value!r}")
+
+
 def _load(text: str, *, defaults: Scenario, where: str) -> Scenario:
+    try:
+        data = yaml.load(text, Loader=_StrictLoader)
+    except ScenarioError as e:
+        raise ScenarioError(f"{where}: {e}") from None
+    except yaml.YAMLError as e:
+        raise ScenarioError(f"{where}: not valid YAML: {str(e).splitlines()[0]}") from None
+    if data is None:
+        raise ScenarioError(f"{where} is empty; give at least one key (e.g. name: mine), or {{}} for the defaults")
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{where} must be a mapping of scenario keys, got {data!r}")
+    try:
+        _shape_errors(data, Scenario)
+    except ScenarioError as e:
+        raise ScenarioError(f"{where}: {e}") from None
     try:
         return yaml_load_typed(schema=Scenario, data=text, defaults=defaults)
     except Exception as e:  # Drake's loader raises RuntimeError/ValueError/yaml errors.
@@ -205,6 +266,14 @@ def validate(scenario: Scenario) -> Scenario:
         raise ScenarioError(f"x0 must have 4 entries [q1, q1dot, q2, q2dot], got {len(x0.ravel())}: {scenario.x0!r}")
     if not np.all(np.isfinite(x0)):
         raise ScenarioError(f"x0 must be finite, got {scenario.x0!r}")
+    from acrobot_drake.loop import RUNAWAY_SPEED
+    from acrobot_drake.state import ANGLE_INDICES, PUBLIC_STATE_NAMES
+
+    for i, (name, value) in enumerate(zip(PUBLIC_STATE_NAMES, x0, strict=True)):
+        bound, unit = (MAX_INITIAL_ANGLE, "rad") if i in ANGLE_INDICES else (RUNAWAY_SPEED, "rad/s")
+        if abs(value) > bound:
+            why = "a run stops once a joint is faster" if unit == "rad/s" else "a start is a few turns at most"
+            raise ScenarioError(f"x0's {name} = {value!r} {unit} is beyond +-{bound:g} {unit} ({why})")
     if not isinstance(scenario.name, str) or not scenario.name:
         raise ScenarioError(f"name must be a non-empty string, got {scenario.name!r}")
     if not isinstance(scenario.description, str) or "\n" in scenario.description:
@@ -232,14 +301,29 @@ def validate(scenario: Scenario) -> Scenario:
         raise ScenarioError(f"R must be a finite number, got {scenario.R!r}")
     if scenario.R <= 0:
         raise ScenarioError(f"R must be positive definite (R > 0), got {scenario.R!r}")
+    # Drake's Riccati solvers lose the stabilising solution to rounding long
+    # before weights reach these magnitudes; 1e12 is far beyond any useful one.
+    if np.abs(Q).max() > MAX_WEIGHT or not 1.0 / MAX_WEIGHT <= scenario.R <= MAX_WEIGHT:
+        raise ScenarioError(
+            f"Q's entries and R must be within [{1 / MAX_WEIGHT:g}, {MAX_WEIGHT:g}] in magnitude (R > 0), got "
+            f"max |Q| = {np.abs(Q).max():g}, R = {scenario.R!r}"
+        )
     if isinstance(scenario.torque_limit, bool) or not isinstance(scenario.torque_limit, (int, float)):
         raise ScenarioError(f"torque_limit (N*m) must be a number, got {scenario.torque_limit!r}")
     if math.isnan(scenario.torque_limit) or scenario.torque_limit <= 0:
         raise ScenarioError(f"torque_limit (N*m) must be > 0 (.inf for none), got {scenario.torque_limit!r}")
     check_positive(scenario.integrator_accuracy, "integrator_accuracy")
+    if not MIN_INTEGRATOR_ACCURACY <= scenario.integrator_accuracy <= MAX_INTEGRATOR_ACCURACY:
+        raise ScenarioError(
+            f"integrator_accuracy must be in [{MIN_INTEGRATOR_ACCURACY:g}, {MAX_INTEGRATOR_ACCURACY:g}] (finer than "
+            "1e-12 the error-controlled integrator cannot get, in double precision), "
+            f"got {scenario.integrator_accuracy!r}"
+        )
     from acrobot_drake.checks import check_int
 
     check_int(scenario.seed, "seed", minimum=0)
+    if not isinstance(scenario.controllers, list) or not all(isinstance(n, str) for n in scenario.controllers):
+        raise ScenarioError(f"controllers must be a list of names, e.g. [lqr, mpc], got {scenario.controllers!r}")
     if not scenario.controllers:
         raise ScenarioError("controllers must name at least one controller")
     if len(set(scenario.controllers)) != len(scenario.controllers):

@@ -191,8 +191,13 @@ def test_named_scenario_with_an_estimator_logs_the_estimate(tmp_path, capsys):
     )
     assert code == 0
     with (out / "lqr.csv").open() as f:
-        assert f.readline().strip() == "t,q1,q1dot,q2,q2dot,u,q1_hat,q1dot_hat,q2_hat,q2dot_hat"
+        assert f.readline().strip() == "t,q1,q1dot,q2,q2dot,u,q1_hat,q1dot_hat,q2_hat,q2dot_hat,y_q1,y_q2"
     log = read_csv(out / "lqr.csv")
+    # The readings are logged as read: whole encoder counts (2 pi / 4096 rad
+    # each; 1e-9 counts of rounding), within the 1 mrad noise's reach of q.
+    counts = log["y_q1"] / (2 * np.pi / 4096)
+    assert np.abs(counts - np.round(counts)).max() < 1e-9
+    assert np.abs(log["y_q1"] - log["q1"]).max() < 6e-3
     metrics = json.loads((out / "metrics.json").read_text())["lqr"]
     rms = np.sqrt(np.mean((log["q1dot"] - log["q1dot_hat"]) ** 2))
     assert metrics["estimation_rms"]["q1dot"] == pytest.approx(rms, rel=1e-12)

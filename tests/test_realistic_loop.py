@@ -39,7 +39,7 @@ def _replay(kalman, scenario, tr):
     out = np.empty_like(tr.x_hat)
     for k in range(tr.t.size):
         u_previous = tr.u[k - 1] if k > 0 else 0.0
-        out[k] = memory = kalman.step(memory, tr.y[k], u_previous)
+        out[k] = memory = kalman.step(memory, tr.y[k], u_previous, first=k == 0)
     return out
 
 

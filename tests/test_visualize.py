@@ -113,7 +113,8 @@ def test_a_failing_extra_file_leaves_nothing_written(short_runs, tmp_path):
 
     with pytest.raises(RuntimeError, match="disk full"):
         write_results(short_runs, out, plots=False, extras={out / "replay.html": fail})
-    assert list(out.iterdir()) == [], list(out.iterdir())
+    # No folder, and no staging debris beside where it would be.
+    assert not out.exists() and list(tmp_path.iterdir()) == [], list(tmp_path.iterdir())
 
 
 # --- the replay page in headless chromium ---------------------------------

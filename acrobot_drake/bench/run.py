@@ -22,22 +22,22 @@ import json
 import math
 import os
 import platform
-import shutil
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
 from acrobot_drake.bench.peers import make_peers
+from acrobot_drake.budget import check_budget, estimate
 from acrobot_drake.checks import ScenarioError
-from acrobot_drake.cli import OneLineParser, add_scenario_arguments, scenario_from_args
+from acrobot_drake.cli import OneLineParser, add_scenario_arguments, output_folder, run_tool, scenario_from_args
 from acrobot_drake.comparison import prepare
 from acrobot_drake.controllers import make_controller, resolve
 from acrobot_drake.design import Design
 from acrobot_drake.loop import simulate
 from acrobot_drake.qp import ActiveSetMpcProblem, MpcProblem, NaiveMpcProblem, ReferenceMpcProblem
+from acrobot_drake.results.writer import check_output_folder, replace_folder
 from acrobot_drake.scenario import validate
 
 DEFAULT_OUT = Path("results") / "bench"
@@ -395,24 +395,22 @@ def plot_sweep(report: dict, path: Path) -> None:
     plt.close(fig)
 
 
+#: The file that marks a folder as a benchmark result.
+BENCH_SIGNATURE = "bench.json"
+
+
 def write_report(report: dict, out_dir: Path) -> list[Path]:
-    """Writes bench.json, bench.md and (with a sweep) horizon_sweep.png, staged then moved."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=".bench-staging-", dir=out_dir))
-    try:
-        names = ["bench.json", "bench.md"]
-        (staging / "bench.json").write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
-        (staging / "bench.md").write_text(format_markdown(report))
+    """Replaces ``out_dir`` with bench.json, bench.md and (with a sweep) horizon_sweep.png, all or nothing."""
+    names = ["bench.json", "bench.md"] + (["horizon_sweep.png"] if "sweep" in report else [])
+
+    def fill(folder: Path) -> None:
+        (folder / "bench.json").write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
+        (folder / "bench.md").write_text(format_markdown(report))
         if "sweep" in report:
-            plot_sweep(report, staging / "horizon_sweep.png")
-            names.append("horizon_sweep.png")
-        paths = []
-        for name in names:
-            os.replace(staging / name, out_dir / name)
-            paths.append(out_dir / name)
-        return paths
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
+            plot_sweep(report, folder / "horizon_sweep.png")
+
+    replace_folder(out_dir, fill, signature=BENCH_SIGNATURE)
+    return [Path(out_dir) / name for name in names]
 
 
 def _horizons(text: str) -> tuple[int, ...]:
@@ -446,7 +444,9 @@ def build_parser() -> argparse.ArgumentParser:
         ),
         epilog="Writes bench.json, bench.md and horizon_sweep.png into --out. Peers: pip install -e '.[bench]'.",
     )
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR", help=f"output folder ({DEFAULT_OUT})")
+    parser.add_argument(
+        "--out", type=output_folder, default=DEFAULT_OUT, metavar="DIR", help=f"output folder ({DEFAULT_OUT})"
+    )
     # The scenario: by default DEFAULT_SCENARIO; every value is the scenario's unless a flag sets it.
     add_scenario_arguments(
         parser,
@@ -494,6 +494,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         scenario, horizon = bench_scenario(args)
+        check_budget(estimate(with_mpc(scenario, horizon=horizon)), force=args.force, prog=parser.prog)
+        check_output_folder(args.out, signature=BENCH_SIGNATURE)
     except ScenarioError as e:
         print(f"{parser.prog}: error: {e}", file=sys.stderr)
         return 2
@@ -529,4 +531,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_tool(main, prog="python -m acrobot_drake.bench"))

@@ -120,6 +120,13 @@ class ControllerKind:
         describe: ``describe(config, *, design, scenario) -> str``, the
             controller's line in the report's header (what it is, as run).
         color, linestyle: its curves in every figure (matplotlib names).
+        memory_bytes: ``memory_bytes(config, *, scenario) -> float``, the dense
+            matrices an instance builds (checked against
+            :data:`acrobot_drake.budget.MAX_MEMORY_BYTES` before it is built),
+            or None for a kind that builds nothing large.
+
+    A config module must not use ``from __future__ import annotations``:
+    Drake's typed YAML loader reads the config's annotations at run time.
     """
 
     name: str
@@ -130,3 +137,4 @@ class ControllerKind:
     describe: Callable[..., str]
     color: str
     linestyle: str = "-"
+    memory_bytes: Callable[..., float] | None = None

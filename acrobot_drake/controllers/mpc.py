@@ -152,6 +152,13 @@ def _describe(config: MpcConfig, *, design: Design, scenario) -> str:
     )
 
 
+def _memory_bytes(config: MpcConfig, *, scenario) -> float:
+    # The active set's dense L (N, N) and F (N, 4); the sparse program holds
+    # O(N) bindings. 8 bytes a float.
+    N = config.horizon
+    return 8.0 * (N * N + 4 * N) if config.formulation == "active_set" else 8.0 * 100 * N
+
+
 KIND = ControllerKind(
     name="mpc",
     config=MpcConfig,
@@ -162,4 +169,5 @@ KIND = ControllerKind(
     describe=_describe,
     color="tab:orange",
     linestyle="--",
+    memory_bytes=_memory_bytes,
 )

@@ -235,6 +235,14 @@ def _describe(config: PaperMpcConfig, *, design: Design, scenario) -> str:
     return line
 
 
+def memory_bytes(horizon: int) -> float:
+    """Bytes of the dense matrices :class:`PaperMpc` builds at a horizon N:
+    F (4N, 4), G (4N, N), Qbar (4N, 4N), G^T Qbar (N, 4N), H and its Cholesky
+    factor (N, N) each, 8 bytes a float."""
+    N = int(horizon)
+    return 8.0 * (16 * N + 4 * N * N + 16 * N * N + 4 * N * N + 2 * N * N)
+
+
 KIND = ControllerKind(
     name="mpc_paper",
     config=PaperMpcConfig,
@@ -244,4 +252,5 @@ KIND = ControllerKind(
     describe=_describe,
     color="tab:green",
     linestyle="-.",
+    memory_bytes=lambda config, *, scenario: memory_bytes(config.horizon),
 )

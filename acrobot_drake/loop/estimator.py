@@ -127,7 +127,7 @@ class KalmanDesign:
             return (np.eye(4) - self.L @ self.C) @ self.Ad
         return self.Ad - self.Ad @ self.L @ self.C
 
-    def step(self, memory: np.ndarray, y: np.ndarray, u_previous: float) -> np.ndarray:
+    def step(self, memory: np.ndarray, y: np.ndarray, u_previous: float, *, first: bool = False) -> np.ndarray:
         """One filter step at t_k, as the Drake system runs it.
 
         Args:
@@ -136,6 +136,9 @@ class KalmanDesign:
             y: (2,) the reading available at t_k (of t_k for delay 0, of
                 t_{k-1} for delay 1), rad.
             u_previous: torque applied on [t_{k-1}, t_k), N*m.
+            first: True at t_0. With delay 1 no reading exists yet then, so
+                the estimate is the initial estimate itself (``memory``): no
+                correction with a reading that does not exist, no prediction.
 
         Returns:
             (4,) the estimate used at t_k, x̂_{k|k} or x̂_{k|k-1}, angles wrapped;
@@ -143,6 +146,8 @@ class KalmanDesign:
         """
         memory = np.asarray(memory, dtype=float)
         y = np.asarray(y, dtype=float)
+        if self.delay_steps == 1 and first:
+            return wrap_angles(memory)
         if self.delay_steps == 0:
             prior = self.Ad @ memory + self.Bd[:, 0] * u_previous
             estimate = prior + self.L @ _wrap(y - self.C @ prior)
@@ -153,8 +158,9 @@ class KalmanDesign:
 
     def initial_memory(self, initial_estimate: np.ndarray) -> np.ndarray:
         """The memory that makes the first prior equal ``initial_estimate``
-        with no torque before t = 0 (delay 0: Ad^-1 x̂_0; delay 1: the estimate
-        itself, corrected by the zero reading held before the first sample)."""
+        with no torque before t = 0 (delay 0: Ad^-1 x̂_0, corrected at t_0 by
+        the reading of t_0; delay 1: the estimate itself, used as it is at t_0,
+        before any reading exists)."""
         x0 = np.asarray(initial_estimate, dtype=float)
         if self.delay_steps == 0:
             return np.linalg.solve(self.Ad, x0)
@@ -185,6 +191,17 @@ def design_kalman(
         raise ValueError(f"delay_steps must be 0 or 1, got {delay_steps!r}")
     Ad, Bd, C = model.Ad, model.Bd, C_ANGLES
     W, V = np.diag(w**2), np.diag(v**2)
+    # Drake's filter design requires (Ad^T, W) detectable (its check ends the
+    # process instead of raising): W must excite every mode with |lambda| >= 1.
+    from acrobot_drake.design import check_riccati_conditions
+
+    try:
+        check_riccati_conditions(Ad=Ad.T, Bd=C.T, Q=W)
+    except ValueError:
+        raise ValueError(
+            "the process noise does not excite every unstable mode of the upright model (Drake's Kalman filter "
+            "design needs it); give every state a process_noise_std > 0"
+        ) from None
     try:
         P = scipy.linalg.solve_discrete_are(Ad.T, C.T, W, V)
     except (ValueError, np.linalg.LinAlgError) as e:
@@ -197,6 +214,8 @@ def design_kalman(
     if not np.allclose(Ad @ L, L_drake, rtol=1e-6, atol=1e-9 * max(1.0, np.abs(L_drake).max())):
         raise ValueError("the Kalman gains of SciPy's and Drake's Riccati solvers disagree (ill-posed noise model)")
     design = KalmanDesign(Ad=Ad, Bd=Bd, C=C, W=W, V=V, P=P, L=L, delay_steps=int(delay_steps))
+    if not (np.all(np.isfinite(P)) and np.all(np.isfinite(L))):
+        raise ValueError("the Kalman filter's Riccati solution is not finite (noise levels too extreme)")
     if np.abs(np.linalg.eigvals(design.error_dynamics)).max() >= 1.0:
         raise ValueError("the Kalman filter's error dynamics are not stable")
     return design
@@ -224,6 +243,7 @@ class KalmanFilterSystem(LeafSystem):
         """
         super().__init__()
         self._design = design
+        self._dt = float(dt)
         self._y = self.DeclareVectorInputPort("y", 2)
         self._u = self.DeclareVectorInputPort("u", 1)
         self._memory = self.DeclareDiscreteState(design.initial_memory(initial_estimate))
@@ -236,7 +256,8 @@ class KalmanFilterSystem(LeafSystem):
 
     def _estimate(self, context) -> np.ndarray:
         memory = context.get_discrete_state(self._memory).get_value()
-        return self._design.step(memory, self._y.Eval(context), float(self._u.Eval(context)[0]))
+        first = round(context.get_time() / self._dt) == 0
+        return self._design.step(memory, self._y.Eval(context), float(self._u.Eval(context)[0]), first=first)
 
     def _calc_estimate(self, context, output: BasicVector) -> None:
         output.SetFromVector(self._estimate(context))
@@ -251,7 +272,8 @@ class OutputFeedback(LoopFeature):
     (and the torque the plant received) instead of the true state.
 
     Logs ``x_hat`` (CSV columns ``q1_hat`` .. ``q2dot_hat``) and ``y`` (the
-    reading the filter used at t_k).
+    reading the filter used at t_k, columns ``y_q1``, ``y_q2``; with one-sample-
+    late encoders the row of t_0 holds 0, a reading the filter does not use).
     """
 
     fields = ("sensors", "estimator")
@@ -269,6 +291,18 @@ class OutputFeedback(LoopFeature):
         check_vector(estimator.process_noise_std, "estimator.process_noise_std", 4, nonnegative=True)
         check_vector(estimator.measurement_noise_std, "estimator.measurement_noise_std", 2, positive=True)
         check_vector(estimator.initial_estimate, "estimator.initial_estimate", 4)
+        if estimator.enabled:
+            from acrobot_drake.linearization import upright_linear_model
+
+            try:
+                design_kalman(
+                    model=upright_linear_model(scenario.dt),
+                    process_noise_std=np.asarray(estimator.process_noise_std, dtype=float),
+                    measurement_noise_std=np.asarray(estimator.measurement_noise_std, dtype=float),
+                    delay_steps=sensors.delay_steps,
+                )
+            except ValueError as e:
+                raise ScenarioError(f"estimator.process_noise_std / measurement_noise_std: {e}") from None
 
     def wire(self, bus: LoopBus, scenario) -> None:
         if not scenario.estimator.enabled:
@@ -305,4 +339,4 @@ class OutputFeedback(LoopFeature):
         bus.feedback = estimator.GetOutputPort("x_hat")
         names = ("q1", "q1dot", "q2", "q2dot")
         bus.signals.append(Signal("x_hat", bus.feedback, tuple(f"{n}_hat" for n in names)))
-        bus.signals.append(Signal("y", encoders.GetOutputPort("y")))
+        bus.signals.append(Signal("y", encoders.GetOutputPort("y"), ("y_q1", "y_q2")))

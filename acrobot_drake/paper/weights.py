@@ -8,14 +8,15 @@ weights W, next to the LQR's, and the W at which the MPC turns unstable. The
 README's table comes from this command.
 """
 
-import argparse
 import math
 import sys
 
 import numpy as np
 
+from acrobot_drake.budget import MAX_MEMORY_BYTES, Cost, check_budget
+from acrobot_drake.cli import OneLineParser, run_tool
 from acrobot_drake.controllers import resolve
-from acrobot_drake.controllers.mpc_paper import PaperMpc, unconstrained_gain
+from acrobot_drake.controllers.mpc_paper import PaperMpc, memory_bytes, unconstrained_gain
 from acrobot_drake.design import design_for
 from acrobot_drake.scenario import ScenarioError, load_scenario, validate
 
@@ -80,9 +81,10 @@ def report(scenario, horizon: int) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m acrobot_drake.paper_weights", description=__doc__.split("\n\n")[1])
+    parser = OneLineParser(prog="python -m acrobot_drake.paper_weights", description=__doc__.split("\n\n")[1])
     parser.add_argument("--scenario", metavar="FILE", help="scenario YAML or shipped name (default: paper)")
     parser.add_argument("--horizon", type=int, metavar="N", help="horizon in steps (default: the scenario's)")
+    parser.add_argument("--force", action="store_true", help="run a horizon beyond the memory limit anyway")
     args = parser.parse_args(argv)
     try:
         scenario = validate(load_scenario(args.scenario))
@@ -90,7 +92,10 @@ def main(argv: list[str] | None = None) -> int:
             args.horizon if args.horizon is not None else resolve("mpc_paper", scenario.controller_configs)[1].horizon
         )
         if horizon < 1:
-            raise ScenarioError(f"horizon must be >= 1, got {horizon}")
+            raise ScenarioError(f"--horizon must be >= 1, got {horizon}")
+        # Each weight builds the paper MPC's dense matrices once.
+        cost = Cost("memory of the paper MPC at --horizon", memory_bytes(horizon), MAX_MEMORY_BYTES, "bytes")
+        check_budget([cost], force=args.force, prog=parser.prog)
     except ScenarioError as e:
         print(f"{parser.prog}: error: {e}", file=sys.stderr)
         return 2
@@ -99,4 +104,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_tool(main, prog="python -m acrobot_drake.paper_weights"))

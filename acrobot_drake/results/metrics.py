@@ -17,7 +17,9 @@ Definitions (public state, SI units):
   time, ms (for controllers that solve an optimisation problem).
 - ``success``: the acrobot stays balanced: over the last ``SUCCESS_WINDOW_S``
   seconds of the run and at its end, |q1| and |q2| (wrapped to [-pi, pi]) stay
-  within ``SUCCESS_BAND_RAD`` of upright.
+  within ``SUCCESS_BAND_RAD`` of upright. None (JSON null: undefined) for a run
+  shorter than that window, which could be falling while it is in the band;
+  False for a run stopped as a runaway.
 - ``stopped_at_s``: None, or the time the run was stopped because a joint
   speed exceeded ``acrobot_drake.loop.RUNAWAY_SPEED`` (the other metrics then cover only
   the steps completed).
@@ -62,12 +64,15 @@ def settling_time(t: np.ndarray, signal: np.ndarray, *, dt: float, band: float =
     return float(t[last] + dt)
 
 
-def balanced(trajectory: Trajectory, *, dt: float) -> bool:
+def balanced(trajectory: Trajectory, *, dt: float) -> bool | None:
     """Whether |q1| and |q2| stay within SUCCESS_BAND_RAD over the last
-    SUCCESS_WINDOW_S seconds and at the end (see the module docstring)."""
+    SUCCESS_WINDOW_S seconds and at the end; None if the run is shorter than
+    that window (see the module docstring)."""
     if trajectory.stopped_at is not None:
         return False
     window = max(1, int(round(SUCCESS_WINDOW_S / dt)))
+    if trajectory.t.size < window:
+        return None
     states = np.vstack([trajectory.x[-window:], trajectory.x_final[None, :]])
     angles = wrap_angles(states)[:, list(ANGLE_INDICES)]
     return bool(np.all(np.isfinite(angles)) and np.abs(angles).max() <= SUCCESS_BAND_RAD)
