@@ -7,7 +7,6 @@ its scenario fields (config dataclasses), their validation and its wiring
 
 from acrobot_drake.loop.closed_loop import (
     FEATURES,
-    RUNAWAY_SPEED,
     BuiltLoop,
     ClosedLoop,
     Trajectory,
@@ -18,6 +17,7 @@ from acrobot_drake.loop.closed_loop import (
     run,
     simulate,
 )
+from acrobot_drake.loop.watchdog import RUNAWAY_SPEED
 
 __all__ = [
     "FEATURES",

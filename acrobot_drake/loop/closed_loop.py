@@ -33,7 +33,7 @@ from collections.abc import Callable
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder, EventStatus
+from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder, LogVectorOutput
 
 from acrobot_drake.controllers.base import DiscreteController
@@ -43,13 +43,9 @@ from acrobot_drake.loop.disturbances import Disturbances
 from acrobot_drake.loop.estimator import OutputFeedback
 from acrobot_drake.loop.model_error import ModelError
 from acrobot_drake.loop.motor import Motor
+from acrobot_drake.loop.watchdog import Watchdog
 from acrobot_drake.plant import add_plant_with_scene_graph, set_public_state
 from acrobot_drake.state import PUBLIC_STATE_NAMES, PublicStateConverter
-
-#: A run stops when a joint speed exceeds this, rad/s: the controller has lost the
-#: acrobot (the passive fall from upright peaks near 20 rad/s), and an unbounded
-#: torque chasing it would make the integrator's steps ever smaller.
-RUNAWAY_SPEED = 100.0
 
 #: The loop features, in wiring order: the actuation chain (delay, then the
 #: motor, whose output the filter needs), the external forces, the
@@ -114,6 +110,8 @@ def add_closed_loop(*, builder: DiagramBuilder, controller: DiscreteController, 
         signals=[Signal("x", state, PUBLIC_STATE_NAMES)],
     )
     bus.systems["public_state"] = converter
+    watchdog = bus.add("watchdog", Watchdog(dt=dt))
+    builder.Connect(state, watchdog.get_input_port())
     for feature in FEATURES:
         feature.wire(bus, scenario)
     builder.Connect(bus.command, plant.get_actuation_input_port())
@@ -305,29 +303,18 @@ def run(
     simulator.set_target_realtime_rate(realtime_rate)
     simulator.get_mutable_integrator().set_target_accuracy(scenario.integrator_accuracy)
     num_steps = scenario.num_steps
-    end_time = num_steps * scenario.dt
-    next_mark = [0.1]
-    stopped = []
-
-    def monitor(root_context):
-        if progress is not None:
-            done = root_context.get_time() / end_time
-            while done + 1e-12 >= next_mark[0] and next_mark[0] <= 1.0 + 1e-9:
-                progress(next_mark[0])
-                next_mark[0] += 0.1
-        speeds = loop.plant.GetVelocities(loop.plant.GetMyContextFromRoot(root_context))
-        if not np.all(np.abs(speeds) <= RUNAWAY_SPEED):
-            stopped.append(root_context.get_time())
-            return EventStatus.ReachedTermination(diagram, f"a joint speed exceeds {RUNAWAY_SPEED:g} rad/s")
-        return EventStatus.Succeeded()
-
-    simulator.set_monitor(monitor)
     simulator.Initialize()
-    simulator.AdvanceTo(end_time)
-    if stopped:
-        trajectory = read_trajectory(loop, context, num_steps=None)
-        trajectory.stopped_at = float(stopped[0])
-        return trajectory
+    # Ten legs ending on control samples (where the integrator stops anyway
+    # for the periodic events, so the legs change no step), progress between.
+    marks = sorted({round(num_steps * i / 10) for i in range(1, 11)})
+    for i, mark in enumerate(marks, start=1):
+        status = simulator.AdvanceTo(mark * scenario.dt)
+        if status.reason() == status.ReturnReason.kReachedTerminationCondition:
+            trajectory = read_trajectory(loop, context, num_steps=None)
+            trajectory.stopped_at = float(context.get_time())
+            return trajectory
+        if progress is not None:
+            progress(i / len(marks))
     return read_trajectory(loop, context, num_steps=num_steps)
 
 
