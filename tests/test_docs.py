@@ -53,6 +53,19 @@ def test_every_link_to_a_file_points_to_a_file_in_the_repository(doc):
         resolved = (doc.parent / path_part).resolve()
         assert resolved.is_relative_to(ROOT), f"{doc.name}: {target} leaves the repository"
         assert resolved.exists(), f"{doc.name}: {target} does not exist"
+        if "#" in target and resolved.suffix == ".md":
+            anchor = target.split("#", 1)[1]
+            assert anchor in _anchors(resolved), f"{doc.name}: no heading for #{anchor} in {path_part}"
+
+
+def _anchors(markdown: Path) -> set[str]:
+    # GitHub's heading ids: lower case, punctuation dropped, spaces to hyphens.
+    ids = set()
+    for line in markdown.read_text().splitlines():
+        if line.startswith("#"):
+            title = line.lstrip("#").strip().lower()
+            ids.add(re.sub(r"[^\w\- ]", "", title).replace(" ", "-"))
+    return ids
 
 
 def test_no_tracked_text_file_points_outside_the_repository():
@@ -151,3 +164,77 @@ def test_the_reproduction_table_in_the_docs_is_what_the_commands_write(tmp_path)
     for name in ("reproduction_table", "paper_weights_table"):
         begin, end = regions[name]
         assert "\n".join(lines[begin + 1 : end]) == docs_tables.REGIONS[name].read(tmp_path)
+
+
+def _example(heading: str) -> dict:
+    """Executes the first ```python block under ``## heading`` of docs/architecture.md; its namespace."""
+    text = (ROOT / "docs" / "architecture.md").read_text()
+    section = text.split(f"## {heading}\n", 1)[1].split("\n## ", 1)[0]
+    code = section.split("```python\n", 1)[1].split("```", 1)[0]
+    namespace = {"__name__": f"docs_example_{heading.replace(' ', '_')}"}
+    exec(compile(code, f"docs/architecture.md ({heading})", "exec"), namespace)
+    return namespace
+
+
+def test_the_how_to_add_a_controller_example_runs_as_described(monkeypatch):
+    # The registry line is the only change the docs ask for: with it, the
+    # example kind runs in a comparison and its torque obeys its own law and
+    # rate limit (an independent recomputation from the logged states).
+    import dataclasses
+
+    import numpy as np
+
+    from acrobot_drake.comparison import run_comparison
+    from acrobot_drake.controllers import KINDS
+    from acrobot_drake.results.report import format_report
+    from acrobot_drake.scenario import Scenario
+
+    example = _example("How to add a controller")
+    kind = example["KIND"]
+    monkeypatch.setitem(KINDS, kind.name, kind)
+    # From q2 = 0.2 rad the PD asks for -4 N*m at once: the rate limit binds.
+    scenario = dataclasses.replace(Scenario(), x0=[0.0, 0.0, 0.2, 0.0], duration=0.3, controllers=[kind.name])
+    comparison = run_comparison(scenario=scenario)
+    tr = comparison.trajectories[kind.name]
+    config = kind.config()
+    previous = 0.0
+    for x, u in zip(tr.x, tr.u, strict=True):
+        wanted = np.clip(-config.kp * x[2] - config.kd * x[3], previous - config.max_step, previous + config.max_step)
+        assert u == pytest.approx(wanted, abs=1e-12)  # same arithmetic on the logged state
+        previous = u
+    assert tr.u[0] == -config.max_step
+    assert "  elbow_pd: u = -20 q2 - 5 q2dot, rate-limited." in format_report(comparison)
+
+
+def test_the_how_to_add_a_loop_feature_example_runs_as_described(monkeypatch, tmp_path):
+    # The three steps of the docs (FEATURES entry, Scenario field, the module)
+    # done at run time: the feature validates its field, wires itself when
+    # enabled and its CSV columns hold the true joint speeds.
+    import dataclasses
+
+    import numpy as np
+
+    import acrobot_drake.loop as loop_package
+    from acrobot_drake.checks import ScenarioError
+    from acrobot_drake.comparison import prepare
+    from acrobot_drake.loop import build, closed_loop, run
+    from acrobot_drake.results.logs import read_csv, write_csv
+    from acrobot_drake.scenario import Scenario
+
+    example = _example("How to add a loop feature")
+    Config, Feature = example["TachometerConfig"], example["Tachometer"]
+    features = (*closed_loop.FEATURES, Feature())
+    monkeypatch.setattr(closed_loop, "FEATURES", features)
+    monkeypatch.setattr(loop_package, "FEATURES", features)
+    WithTachometer = dataclasses.make_dataclass(
+        "WithTachometer", [("tachometer", Config, dataclasses.field(default_factory=Config))], bases=(Scenario,)
+    )
+    with pytest.raises(ScenarioError, match="tachometer.enabled"):
+        prepare(WithTachometer(tachometer=Config(enabled="yes"), controllers=["lqr"]))
+    sc, _, built = prepare(WithTachometer(tachometer=Config(enabled=True), duration=0.2, controllers=["lqr"]))
+    tr = run(build(scenario=sc, controller=built["lqr"]))
+    np.testing.assert_array_equal(tr.signals["speeds"], tr.x[:, [1, 3]])
+    write_csv(tmp_path / "lqr.csv", tr)
+    assert list(read_csv(tmp_path / "lqr.csv")) == ["t", "q1", "q1dot", "q2", "q2dot", "u", "w1", "w2"]
+    off, _, built = prepare(WithTachometer(duration=0.2, controllers=["lqr"]))
+    assert "speeds" not in run(build(scenario=off, controller=built["lqr"])).signals
