@@ -26,7 +26,7 @@ import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 from acrobot_drake import controllers as controller_registry
-from acrobot_drake.checks import ScenarioError, check_positive
+from acrobot_drake.checks import ScenarioError, check_choice, check_positive
 from acrobot_drake.controllers import ControllerConfig
 from acrobot_drake.loop.disturbances import DisturbanceConfig, TorquePulse
 from acrobot_drake.loop.estimator import EstimatorConfig
@@ -49,6 +49,8 @@ __all__ = [
 ]
 
 
+#: The error-controlled explicit integrators a scenario may choose (Drake's names).
+INTEGRATORS: tuple[str, ...] = ("runge_kutta5", "runge_kutta3", "bogacki_shampine3", "runge_kutta2")
 #: Bounds of integrator_accuracy (dimensionless).
 MIN_INTEGRATOR_ACCURACY, MAX_INTEGRATOR_ACCURACY = 1e-12, 1e-1
 #: |q1|, |q2| of x0 at most this, rad (angles are wrapped; a larger start is a typo).
@@ -89,8 +91,13 @@ class Scenario:
             absent here runs its kind's defaults. :func:`validate` fills in
             every instance that runs, so the scenario written with the results
             states every setting.
-        integrator_accuracy: target accuracy of Drake's error-controlled
-            Runge-Kutta 3 integrator for the continuous plant (dimensionless).
+        integrator: the error-controlled integrator of the continuous plant,
+            one of ``INTEGRATORS`` (Drake's names): ``runge_kutta5`` by default
+            (Dormand-Prince 5(4); at 1e-11 it conserves the passive acrobot's
+            energy as well as Drake's default ``runge_kutta3`` at 1e-8 does
+            and is 1.6-2.3x faster here: docs/architecture.md); its largest
+            step is dt. ``runge_kutta3`` is the Simulator's own default.
+        integrator_accuracy: its target accuracy (dimensionless).
         seed: seeds the numpy Generator of every random draw (the encoder
             noise); each controller's run starts from the same seed, so all
             controllers meet the same noise.
@@ -112,7 +119,8 @@ class Scenario:
     torque_limit: float = math.inf
     controllers: list[str] = dataclasses.field(default_factory=lambda: ["lqr", "mpc", "mpc_paper"])
     controller_configs: dict[str, ControllerConfig] = dataclasses.field(default_factory=dict)
-    integrator_accuracy: float = 1e-8
+    integrator: str = "runge_kutta5"
+    integrator_accuracy: float = 1e-11
     seed: int = 0
     computation_delay: bool = False
     sensors: SensorConfig = dataclasses.field(default_factory=SensorConfig)
@@ -312,6 +320,7 @@ def validate(scenario: Scenario) -> Scenario:
         raise ScenarioError(f"torque_limit (N*m) must be a number, got {scenario.torque_limit!r}")
     if math.isnan(scenario.torque_limit) or scenario.torque_limit <= 0:
         raise ScenarioError(f"torque_limit (N*m) must be > 0 (.inf for none), got {scenario.torque_limit!r}")
+    check_choice(scenario.integrator, "integrator", INTEGRATORS)
     check_positive(scenario.integrator_accuracy, "integrator_accuracy")
     if not MIN_INTEGRATOR_ACCURACY <= scenario.integrator_accuracy <= MAX_INTEGRATOR_ACCURACY:
         raise ScenarioError(

@@ -12,6 +12,7 @@ from acrobot_drake.compare import run_comparison
 from acrobot_drake.controllers import DiscreteController, Step, make_controller
 from acrobot_drake.loop import add_closed_loop, read_trajectory, simulate
 from acrobot_drake.plant import set_public_state
+from acrobot_drake.scenario import merge_yaml
 
 
 def test_logs_start_at_x0_with_one_row_per_period(paper_runs, scenario):
@@ -136,3 +137,22 @@ def test_same_scenario_gives_the_same_logs_bit_for_bit(scenario, design, name):
     b = simulate(scenario=sc, controller=make_controller(name, design=design, scenario=sc))
     np.testing.assert_array_equal(a.x, b.x)
     np.testing.assert_array_equal(a.u, b.u)
+
+
+def test_the_default_integrator_is_closer_to_a_converged_run_than_drakes_default(scenario):
+    # The clipped LQR at 3 N*m (saturated for 0.8 s) with the default
+    # Dormand-Prince 5(4) at 1e-11, Drake's default Runge-Kutta 3 at 1e-8 (the
+    # project's integrator before), and Dormand-Prince at 1e-12 as reference.
+    # Measured: default 1.3e-8 rad from the reference, Runge-Kutta 3 3.6e-7 rad;
+    # asserted: within 5e-8 (a margin of 4) and ten times closer.
+    def run(text):
+        return run_comparison(
+            scenario=merge_yaml(scenario, "{controllers: [lqr], torque_limit: 3.0, duration: 2.0, " + text + "}")
+        ).trajectories["lqr"]
+
+    reference = run("integrator_accuracy: 1.0e-12")
+    default = run("integrator: runge_kutta5")
+    rk3 = run("integrator: runge_kutta3, integrator_accuracy: 1.0e-8")
+    error_default = np.abs(default.x - reference.x).max()
+    error_rk3 = np.abs(rk3.x - reference.x).max()
+    assert error_default < 5e-8 and error_default < error_rk3 / 10, (error_default, error_rk3)

@@ -32,7 +32,7 @@ import sys
 from collections.abc import Callable
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
+from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder, LogVectorOutput
 
@@ -301,6 +301,8 @@ def run(
     set_public_state(loop.plant, plant_context, scenario.x0_array if x0 is None else np.asarray(x0, dtype=float))
     simulator = Simulator(diagram, context)
     simulator.set_target_realtime_rate(realtime_rate)
+    if scenario.integrator != "runge_kutta3":  # the Simulator's own default, kept as it is
+        ResetIntegratorFromFlags(simulator, scheme=scenario.integrator, max_step_size=scenario.dt)
     simulator.get_mutable_integrator().set_target_accuracy(scenario.integrator_accuracy)
     num_steps = scenario.num_steps
     simulator.Initialize()

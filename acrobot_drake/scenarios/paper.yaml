@@ -17,7 +17,10 @@ R: 1.0
 # The paper states no torque limit.
 torque_limit: .inf
 controllers: [lqr, mpc, mpc_paper]
-integrator_accuracy: 1.0e-08
+# Dormand-Prince 5(4) at 1e-11: on this problem faster than Drake's default
+# Runge-Kutta 3 at 1e-8 and closer to a converged reference (docs/architecture.md).
+integrator: runge_kutta5
+integrator_accuracy: 1.0e-11
 # Each controller instance's settings, its kind as the YAML tag (a name not
 # listed here runs its kind's defaults; see docs/architecture.md).
 controller_configs:
