@@ -1,0 +1,476 @@
+"""Real-time-iteration NMPC: one Gauss-Newton SQP step per control step, its QP solved exactly.
+
+**The NLP** (public order, x in rad and rad/s, u in N*m), over the grid t_0 = 0, t_1 = dt,
+t_k = dt + (k - 1) h (the first interval is the control period dt, the others h)::
+
+    minimise   sum_{k<N} w_k (x_k^T Q x_k + R u_k^2) + x_N^T P x_N
+    subject to x_0 = the measured state,  x_{k+1} = F(x_k, u_k, Delta_k)  (RK4, u held),
+               |u_k| <= torque_limit
+
+with Q, R the project's weights *per control period dt* (those of the LQR, the linear MPC and
+the cost metric), w_k = Delta_k / dt (so w_0 = 1, the others h / dt = 2: the sum is the
+Riemann sum of the project's per-dt cost on every interval), and P the DARE solution at the
+upright of the RK4 model discretised with h, with the weights of its intervals, (h/dt) Q and
+(h/dt) R (times ``terminal_scale``, 1 by default).
+
+*Why the first interval is dt*: the plan's first input is then held for exactly as long as it
+is applied, the problem is the same at every control step (a time-invariant feedback law, no
+phase to keep), and the previous plan is shifted by dt by interpolation
+(:meth:`RtiNmpc.shift`). Near upright, with the limit inactive, the first input is u_0 = -K_0 x
+with K_0 = (R + B_dt^T P B_dt)^-1 B_dt^T P A_dt (the Riccati recursion from P is stationary on
+the h intervals), which is close to, but not equal to, the dt model's LQR gain: P ~= S_dt only
+to the discretisation error (the tests measure both).
+
+**One SQP step.** Linearise F at the current plan (node 0 at the measured state) in one batched
+evaluation: x_{k+1} ~= A_k x_k + B_k u_k + c_k. The QP over (x, u) is then pre-stabilised with
+the time-varying LQR of that linearisation (a backward Riccati recursion on the affine model,
+in the augmented state [x; 1]): with v_k = u_k + K_k x_k + kappa_k, completing the square
+gives, for *every* input sequence,
+
+    sum_k w_k (x_k^T Q x_k + R u_k^2) + x_N^T P x_N = [x_0; 1]^T P~_0 [x_0; 1] + sum_k W_k v_k^2,
+
+W_k = w_k R + B_k^T P_{k+1} B_k, so the QP is min sum W_k v_k^2 s.t. -u_max <= f + L v <= u_max,
+with f the TV-LQR rollout's inputs and L unit lower-triangular: a diagonal Hessian.
+
+**The QP** is a Drake ``MathematicalProgram`` built once (variables v (N,), one quadratic cost,
+one linear constraint) whose coefficients are replaced each step with ``UpdateCoefficients``,
+only after every number was checked finite. It is solved by DAQP (a dual active-set method,
+exact up to rounding) from the data read back from that program, warm-started with the
+shifted multipliers, and its answer is accepted only with a KKT certificate (primal
+feasibility, stationarity, dual signs, complementarity, each to 1e-9 relative). A test checks
+that Drake's own solver (Clarabel) on the same program gives the same answer.
+
+**Robustness.** A non-finite linearisation, recursion or plan, or a QP without certificate,
+never reaches Drake: the step resets its memory to a clipped-LQR rollout, retries once from
+there, and says so in ``info``; if the retry fails too it applies clipped LQR.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import daqp
+import numpy as np
+from pydrake.solvers import MathematicalProgram
+from pydrake.systems.controllers import DiscreteTimeLinearQuadraticRegulator
+
+from acrobot_drake.nmpc.model import AcrobotModel
+
+_N_STATE = 4
+
+
+@dataclasses.dataclass(frozen=True)
+class RtiMemory:
+    """What the RTI carries from one control step to the next (plain numpy arrays).
+
+    Attributes:
+        X: (N + 1, 4) predicted state trajectory on the next step's grid (X[0] is replaced by
+            the measured state), rad and rad/s.
+        U: (N,) predicted inputs, N*m.
+        lam: (N,) multipliers of the QP's limit rows (> 0 at +u_max, < 0 at -u_max), the
+            warm start of the QP's working set (its sign pattern).
+    """
+
+    X: np.ndarray
+    U: np.ndarray
+    lam: np.ndarray
+
+    @property
+    def active(self) -> np.ndarray:
+        """(N,) working set as signs: +1 at +u_max, -1 at -u_max, 0 inactive."""
+        return np.sign(self.lam).astype(np.int8)
+
+    def to_vector(self) -> np.ndarray:
+        """Flattened [X, U, lam] ((N + 1) * 4 + 2 N,), e.g. for a Drake discrete state."""
+        return np.concatenate([self.X.ravel(), self.U, self.lam])
+
+    @classmethod
+    def from_vector(cls, vector: np.ndarray, horizon: int) -> RtiMemory:
+        """Inverse of :meth:`to_vector` for horizon N."""
+        vector = np.asarray(vector, dtype=float)
+        n_x = (horizon + 1) * _N_STATE
+        return cls(
+            X=vector[:n_x].reshape(horizon + 1, _N_STATE).copy(),
+            U=vector[n_x : n_x + horizon].copy(),
+            lam=vector[n_x + horizon : n_x + 2 * horizon].copy(),
+        )
+
+
+class _Failure(Exception):
+    """An SQP step that must not reach Drake (non-finite data, or no KKT certificate)."""
+
+
+class RtiNmpc:
+    """The RTI NMPC; an instance holds only constants (and the Drake program it updates).
+
+    Use::
+
+        nmpc = RtiNmpc(model=AcrobotModel.from_plant(), Q=Q, R=1.0, torque_limit=3.0)
+        memory = None
+        u, memory, info = nmpc.step(x, memory)    # every dt
+
+    ``memory`` is an :class:`RtiMemory` (or None for a cold start: a clipped-LQR rollout).
+    """
+
+    def __init__(
+        self,
+        *,
+        model: AcrobotModel,
+        Q: np.ndarray,
+        R: float,
+        torque_limit: float,
+        dt: float = 0.01,
+        h: float = 0.02,
+        horizon: int = 50,
+        terminal_scale: float = 1.0,
+    ):
+        """
+        Args:
+            model: the analytic acrobot model (from the URDF plant).
+            Q: (4, 4) symmetric PSD state weight (public order), per control period dt.
+            R: input weight, 1/(N*m)^2, per control period dt.
+            torque_limit: |u| bound, N*m (finite, > 0).
+            dt: control period, s: the first interval. h: the other intervals, s (dt <= h).
+            horizon: N >= 2 intervals.
+            terminal_scale: P is this times the DARE solution (1: the DARE itself).
+        """
+        if not (np.isfinite(torque_limit) and torque_limit > 0):
+            raise ValueError(f"torque_limit must be finite and > 0 N*m, got {torque_limit!r}")
+        if not (0 < dt <= h) or not np.isfinite(h):
+            raise ValueError(f"need 0 < dt <= h, got dt={dt!r}, h={h!r}")
+        if int(horizon) < 2:
+            raise ValueError(f"horizon must be >= 2, got {horizon!r}")
+        self.model = model
+        self.N = N = int(horizon)
+        self.dt, self.h = float(dt), float(h)
+        self.limit = float(torque_limit)
+        self.Q = np.array(Q, dtype=float)
+        self.R = float(R)
+        self.intervals = np.full(N, self.h)  # Delta_k, s
+        self.intervals[0] = self.dt
+        self.weights = self.intervals / self.dt  # w_k
+        # Terminal cost: the DARE at the upright of the RK4 model with step h (Drake's DLQR),
+        # with the h intervals' weights.
+        _, G_h = model.rk4_step_and_jacobians(np.zeros(_N_STATE), 0.0, self.h)
+        self.A_h, self.B_h = G_h[:, :4].copy(), G_h[:, 4:].copy()
+        ratio = self.h / self.dt
+        K_h, P = DiscreteTimeLinearQuadraticRegulator(self.A_h, self.B_h, ratio * self.Q, np.array([[ratio * self.R]]))
+        self.K_h = np.asarray(K_h, dtype=float)[0]  # (4,), u = -K_h x
+        self.P = float(terminal_scale) * np.asarray(P, dtype=float)
+        # Augmented (x; 1) weights: Q~_k = blockdiag(w_k Q, 0), P~_N = blockdiag(P, 0).
+        self._Qt = np.zeros((N, 5, 5))
+        self._Qt[:, :4, :4] = self.weights[:, None, None] * self.Q
+        self._Pt_N = np.zeros((5, 5))
+        self._Pt_N[:4, :4] = self.P
+        self._Rw = self.R * self.weights
+        self._theta = self.dt / self.h  # where the next grid's nodes fall in the old intervals
+        # The QP, built once: min v^T diag(W) v  s.t.  -u_max - f <= L v <= u_max - f.
+        prog = MathematicalProgram()
+        self.v = prog.NewContinuousVariables(N, "v")
+        self.cost = prog.AddQuadraticCost(2.0 * np.eye(N), np.zeros(N), self.v, is_convex=True)
+        self.limit_rows = prog.AddLinearConstraint(np.eye(N), -self.limit * np.ones(N), self.limit * np.ones(N), self.v)
+        self.prog = prog
+
+    # ------------------------------------------------------------------ memory
+    def lqr_rollout(self, x: np.ndarray) -> RtiMemory:
+        """The memory a reset starts from: the RK4 model under clipped LQR (gain K_h) from x."""
+        X = np.empty((self.N + 1, _N_STATE))
+        U = np.empty(self.N)
+        X[0] = x
+        for k in range(self.N):
+            U[k] = np.clip(-self.K_h @ X[k], -self.limit, self.limit)
+            X[k + 1] = self.model.rk4_step(X[k], U[k], self.intervals[k])
+        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(U))):
+            # Only a state already non-finite gets here; a zero plan keeps the memory finite.
+            X, U = np.zeros_like(X), np.zeros_like(U)
+        return RtiMemory(X=X, U=U, lam=np.zeros(self.N))
+
+    def shift(self, memory: RtiMemory) -> RtiMemory:
+        """Moves a plan on the grid starting at t onto the grid starting at t + dt.
+
+        The new node 0 is the old node 1 (at t + dt); the new node k >= 1, at t_k + dt, lies a
+        fraction theta = dt / h into the old interval k: linear interpolation of the states;
+        the new interval k >= 1 straddles old intervals k and k + 1 in proportions
+        (1 - theta, theta): the same mix of their inputs and multipliers. Beyond the horizon the
+        plan is continued by clipped LQR (K_h) on the model.
+        """
+        X, U, lam, th = memory.X, memory.U, memory.lam, self._theta
+        u_end = float(np.clip(-self.K_h @ X[-1], -self.limit, self.limit))
+        X_end = self.model.rk4_step(X[-1], u_end, self.h)
+        X_next = np.empty_like(X)
+        X_next[0] = X[1]
+        X_next[1:-1] = (1.0 - th) * X[1:-1] + th * X[2:]
+        X_next[-1] = (1.0 - th) * X[-1] + th * X_end
+        U_ext = np.append(U, u_end)
+        lam_ext = np.append(lam, 0.0)
+        U_next = np.empty_like(U)
+        lam_next = np.empty_like(lam)
+        U_next[0], lam_next[0] = U[1], lam[1]
+        U_next[1:] = (1.0 - th) * U_ext[1:-1] + th * U_ext[2:]
+        lam_next[1:] = (1.0 - th) * lam_ext[1:-1] + th * lam_ext[2:]
+        return RtiMemory(X=X_next, U=U_next, lam=lam_next)
+
+    # ------------------------------------------------------------------ the step
+    def step(self, x: np.ndarray, memory: RtiMemory | None):
+        """One control step: an SQP iteration from the shifted plan, then the shift.
+
+        Args:
+            x: (4,) measured public state (rad, rad/s).
+            memory: the previous step's ``new_memory``, or None (cold start).
+
+        Returns:
+            (u, new_memory, info): u in N*m (|u| <= torque_limit always), the shifted plan for
+            the next step, and a dict: ``qp_iterations``, ``reset`` (bool), ``reset_reason``,
+            ``cold_start``, ``fallback`` (clipped LQR applied), ``n_active``, ``kkt`` residuals,
+            ``times`` (s, wall, per phase) and ``cpu_time`` (s, process time of the step).
+        """
+        cpu0, wall0 = time.process_time(), time.perf_counter()
+        x = np.asarray(x, dtype=float)
+        info = {"cold_start": memory is None, "reset": False, "reset_reason": "", "fallback": False}
+        if not np.all(np.isfinite(x)):
+            info.update(reset=True, reset_reason="non-finite state", fallback=True, qp_iterations=0)
+            memory = RtiMemory(X=np.zeros((self.N + 1, 4)), U=np.zeros(self.N), lam=np.zeros(self.N))
+            info["cpu_time"] = time.process_time() - cpu0
+            return 0.0, memory, info
+        if memory is None:
+            memory = self.lqr_rollout(x)
+        try:
+            plan, qp = self.iterate(x, memory)
+        except _Failure as failure:
+            info.update(reset=True, reset_reason=str(failure))
+            memory = self.lqr_rollout(x)
+            try:
+                plan, qp = self.iterate(x, memory)
+            except _Failure as second:
+                info["reset_reason"] += f"; retry: {second}"
+                info.update(fallback=True, qp_iterations=0)
+                plan, qp = memory, {}
+        info.update(qp)
+        u = float(np.clip(plan.U[0], -self.limit, self.limit))
+        if info["fallback"]:
+            u = float(np.clip(-self.K_h @ x, -self.limit, self.limit))
+        t_shift = time.perf_counter()
+        new_memory = self.shift(plan)
+        info.setdefault("times", {})["shift"] = time.perf_counter() - t_shift
+        info["times"]["total"] = time.perf_counter() - wall0
+        info["cpu_time"] = time.process_time() - cpu0
+        return u, new_memory, info
+
+    def iterate(self, x: np.ndarray, memory: RtiMemory) -> tuple[RtiMemory, dict]:
+        """One Gauss-Newton SQP iteration from ``memory``'s plan (node 0 set to x), no shift.
+
+        Returns:
+            (plan, info): the QP's full step as a plan on the same grid, and its diagnostics.
+
+        Raises:
+            _Failure: non-finite data anywhere, or a QP answer without a KKT certificate.
+        """
+        N, times = self.N, {}
+        t = time.perf_counter()
+        X = memory.X.copy()
+        X[0] = x
+        U = memory.U
+        # --- linearise: one batched RK4 + Jacobians over the N intervals.
+        F, G = self.model.rk4_step_and_jacobians(X[:-1], U, self.intervals)
+        if not (np.all(np.isfinite(F)) and np.all(np.isfinite(G))):
+            raise _Failure("non-finite linearisation")
+        # Augmented affine model [x; 1]: At_k = [[A_k, c_k], [0, 1]], bt_k = [B_k; 0].
+        ABt = np.zeros((N, 5, 6))
+        ABt[:, :4, :4] = G[:, :, :4]
+        ABt[:, :4, 4] = F - np.einsum("kij,kj->ki", G[:, :, :4], X[:-1]) - G[:, :, 4] * U[:, None]
+        ABt[:, 4, 4] = 1.0
+        ABt[:, :4, 5] = G[:, :, 4]
+        ABtT = np.ascontiguousarray(np.swapaxes(ABt, 1, 2))
+        times["linearise"] = time.perf_counter() - t
+        # --- backward Riccati recursion on the affine model (TV-LQR of the linearisation).
+        t = time.perf_counter()
+        Kt = np.empty((N, 5))  # u_k = -Kt_k [x_k; 1] + v_k
+        W = np.empty(N)
+        Pt = self._Pt_N
+        Qt, Rw = self._Qt, self._Rw
+        for k in range(N - 1, -1, -1):
+            Gm = ABtT[k] @ (Pt @ ABt[k])  # [At bt]^T Pt [At bt], 6 x 6
+            w = Rw[k] + Gm[5, 5]
+            g = Gm[:5, 5]
+            kk = g / w
+            W[k] = w
+            Kt[k] = kk
+            Pt = Qt[k] + Gm[:5, :5] - np.multiply.outer(g, kk)
+        if not (np.all(np.isfinite(Kt)) and np.all(W > 0.0) and np.all(np.isfinite(W))):
+            raise _Failure("non-finite or non-positive Riccati recursion")
+        times["riccati"] = time.perf_counter() - t
+        # --- forward: x_k = Z_k [v; 1] with Z_0 = [0 .. 0, x_0], Z_{k+1} = Acl_k Z_k + bt_k e_k^T.
+        t = time.perf_counter()
+        Acl = ABt[:, :, :5] - ABt[:, :, 5:6] * Kt[:, None, :]  # (N, 5, 5)
+        Z = np.zeros((N + 1, 5, N + 1))
+        Z[0, :4, N] = x
+        Z[0, 4, N] = 1.0
+        Bt = ABt[:, :, 5]
+        for k in range(N):
+            np.matmul(Acl[k], Z[k], out=Z[k + 1])
+            Z[k + 1, :, k] = Bt[k]
+        # u_k = -Kt_k Z_k [v; 1] + v_k: L = -Kt Z (first N columns) + I, f = the last column.
+        Lf = -np.matmul(Kt[:, None, :], Z[:N])[:, 0, :]
+        L = Lf[:, :N]
+        L[np.diag_indices(N)] += 1.0
+        f = Lf[:, N].copy()
+        if not (np.all(np.isfinite(L)) and np.all(np.isfinite(f))):
+            raise _Failure("non-finite condensed QP")
+        times["condense"] = time.perf_counter() - t
+        # --- update the Drake program (finite data only), read it back, solve, certify.
+        t = time.perf_counter()
+        self.cost.evaluator().UpdateCoefficients(2.0 * np.diag(W), np.zeros(N), 0.0, is_convex=True)
+        self.limit_rows.evaluator().UpdateCoefficients(L, -self.limit - f, self.limit - f)
+        times["update"] = time.perf_counter() - t
+        t = time.perf_counter()
+        v, lam, iterations = self._solve_program(memory.lam)
+        times["qp"] = time.perf_counter() - t
+        t = time.perf_counter()
+        u_plan = f + L @ v
+        kkt = self._certificate(W, L, u_plan, v, lam)
+        times["certify"] = time.perf_counter() - t
+        vt = np.append(v, 1.0)
+        X_plan = Z[:, :4, :] @ vt
+        if not (np.all(np.isfinite(X_plan)) and np.all(np.isfinite(u_plan))):
+            raise _Failure("non-finite plan")
+        plan = RtiMemory(X=X_plan, U=u_plan, lam=lam)
+        info = {
+            "qp_iterations": iterations,
+            "n_active": int(np.count_nonzero(lam)),
+            "kkt": kkt,
+            "times": times,
+        }
+        return plan, info
+
+    def _solve_program(self, lam_start: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+        """DAQP on the data of ``self.prog`` (as updated), warm-started from ``lam_start``."""
+        cost, rows = self.cost.evaluator(), self.limit_rows.evaluator()
+        H = cost.Q()
+        A = rows.GetDenseA()
+        lb, ub = rows.lower_bound(), rows.upper_bound()
+        start = np.where(np.isfinite(lam_start), lam_start, 0.0)
+        v, _, exitflag, qp_info = daqp.solve(H, cost.b(), A, ub, lb, dual_start=start)
+        if exitflag != 1:
+            raise _Failure(f"DAQP exit flag {exitflag}")
+        lam = np.asarray(qp_info["lam"], dtype=float)
+        return np.asarray(v, dtype=float), lam, int(qp_info["iterations"])
+
+    def _certificate(self, W, L, u_plan, v, lam) -> dict:
+        """The QP's KKT conditions at (v, lam); raises _Failure unless all hold to 1e-9 relative.
+
+        For min v^T diag(W) v s.t. -u_max <= u = f + L v <= u_max with multipliers lam (> 0 on
+        an upper bound, < 0 on a lower): stationarity 2 W v + L^T lam = 0, primal |u| <= u_max,
+        complementarity lam_k != 0 only where u_k = sign(lam_k) u_max.
+        """
+        scale = max(1.0, self.limit)
+        primal = float(np.max(np.abs(u_plan)) - self.limit)
+        stationarity = float(np.max(np.abs(2.0 * W * v + L.T @ lam)))
+        stat_scale = max(1.0, float(np.max(np.abs(2.0 * W * v))), float(np.max(np.abs(L.T @ lam))))
+        active = lam != 0.0
+        complementarity = float(np.max(np.abs(u_plan[active] - np.sign(lam[active]) * self.limit), initial=0.0))
+        kkt = {"primal": primal, "stationarity": stationarity / stat_scale, "complementarity": complementarity}
+        if not (
+            np.isfinite(primal)
+            and np.isfinite(stationarity)
+            and primal <= 1e-9 * scale
+            and stationarity <= 1e-9 * stat_scale
+            and complementarity <= 1e-9 * scale
+        ):
+            raise _Failure(f"QP answer without KKT certificate {kkt}")
+        return kkt
+
+
+class ConvergedReference:
+    """The RTI's NLP solved to convergence by SNOPT or IPOPT through a MathematicalProgram.
+
+    Decision variables X (N + 1, 4) and U (N,) on the RTI's grid; x_0 fixed to the measured state
+    by a bounding box; one RK4 defect constraint per interval (values and exact gradients from
+    :meth:`AcrobotModel.rk4_step_and_jacobians`, fed to Drake's AutoDiff); the same quadratic
+    cost and terminal P; |u| <= torque_limit as bounds. Always capped in iterations and time.
+    """
+
+    def __init__(self, nmpc: RtiNmpc, *, solver: str = "snopt", max_iterations: int = 500, time_limit: float = 60.0):
+        """
+        Args:
+            nmpc: the RTI whose NLP to solve (grid, weights, P, limit, model).
+            solver: "snopt" or "ipopt".
+            max_iterations: major (SNOPT) or outer (IPOPT) iteration cap.
+            time_limit: wall-time cap, s (SNOPT's "Time limit", IPOPT's "max_cpu_time").
+        """
+        from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
+
+        self.nmpc = nmpc
+        N, model = nmpc.N, nmpc.model
+        prog = MathematicalProgram()
+        self.X = prog.NewContinuousVariables(N + 1, 4, "x")
+        self.U = prog.NewContinuousVariables(N, "u")
+        self.initial = prog.AddBoundingBoxConstraint(np.zeros(4), np.zeros(4), self.X[0])
+        for k in range(N):
+            prog.AddConstraint(
+                _DefectEvaluator(model, float(nmpc.intervals[k])),
+                np.zeros(4),
+                np.zeros(4),
+                np.concatenate([self.X[k], [self.U[k]], self.X[k + 1]]),
+            )
+            prog.AddQuadraticCost(2.0 * nmpc.weights[k] * nmpc.Q, np.zeros(4), self.X[k], is_convex=True)
+        prog.AddQuadraticCost(2.0 * nmpc.P, np.zeros(4), self.X[N], is_convex=True)
+        prog.AddQuadraticCost(2.0 * np.diag(nmpc._Rw), np.zeros(N), self.U, is_convex=True)
+        prog.AddBoundingBoxConstraint(-nmpc.limit, nmpc.limit, self.U)
+        self.prog = prog
+        self.options = SolverOptions()
+        if solver == "snopt":
+            self.solver = SnoptSolver()
+            sid = self.solver.solver_id()
+            self.options.SetOption(sid, "Major iterations limit", int(max_iterations))
+            self.options.SetOption(sid, "Iterations limit", 100 * int(max_iterations))
+            self.options.SetOption(sid, "Major optimality tolerance", 1e-10)
+            self.options.SetOption(sid, "Major feasibility tolerance", 1e-12)
+            self.options.SetOption(sid, "Time limit", float(time_limit))
+        elif solver == "ipopt":
+            self.solver = IpoptSolver()
+            sid = self.solver.solver_id()
+            self.options.SetOption(sid, "max_iter", int(max_iterations))
+            self.options.SetOption(sid, "max_cpu_time", float(time_limit))
+            self.options.SetOption(sid, "tol", 1e-12)
+        else:
+            raise ValueError(f"solver must be 'snopt' or 'ipopt', got {solver!r}")
+
+    def solve(self, x0: np.ndarray, guess: RtiMemory | None = None):
+        """Solves from the public state x0 (4,), starting from ``guess`` (default: clipped-LQR rollout).
+
+        Returns:
+            (plan, result): an :class:`RtiMemory` (lam zero) and Drake's MathematicalProgramResult.
+        """
+        x0 = np.asarray(x0, dtype=float)
+        guess = guess or self.nmpc.lqr_rollout(x0)
+        self.initial.evaluator().set_bounds(x0, x0)
+        initial = np.zeros(self.prog.num_vars())
+        self.prog.SetDecisionVariableValueInVector(self.X, guess.X, initial)
+        self.prog.SetDecisionVariableValueInVector(self.U, guess.U, initial)
+        result = self.solver.Solve(self.prog, initial, self.options)
+        plan = RtiMemory(X=result.GetSolution(self.X), U=result.GetSolution(self.U), lam=np.zeros(self.nmpc.N))
+        return plan, result
+
+    def cost(self, plan: RtiMemory) -> float:
+        """The NLP's cost of a plan."""
+        nmpc = self.nmpc
+        stage = np.einsum("ki,ij,kj->k", plan.X[:-1], nmpc.Q, plan.X[:-1]) + nmpc.R * plan.U**2
+        return float(nmpc.weights @ stage + plan.X[-1] @ nmpc.P @ plan.X[-1])
+
+
+class _DefectEvaluator:
+    """z = [x_k (4), u_k, x_{k+1} (4)] -> F(x_k, u_k, Delta) - x_{k+1}, for doubles or AutoDiffXd."""
+
+    def __init__(self, model: AcrobotModel, interval: float):
+        self.model, self.interval = model, interval
+
+    def __call__(self, z):
+        from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
+
+        if z.dtype != object:
+            return self.model.rk4_step(z[:4], z[4], self.interval) - z[5:]
+        value = ExtractValue(z)[:, 0]
+        F, G = self.model.rk4_step_and_jacobians(value[:4], value[4], self.interval)
+        jacobian = np.hstack([G, -np.eye(4)])  # d defect / d z, 4 x 9
+        return InitializeAutoDiff(F - value[5:], jacobian @ ExtractGradient(z))[:, 0]
