@@ -215,25 +215,34 @@ class AcrobotModel:
         """
         x = np.asarray(x, dtype=float)
         batch = x.shape[:-1]
-        u = np.broadcast_to(np.asarray(u, dtype=float), batch)
-        h = np.broadcast_to(np.asarray(h, dtype=float), batch)
-        hh = (0.5 * h)[..., None]
-        k1, J1 = self.f_and_jacobians(x, u, jacobians=jacobians)
-        k2, J2 = self.f_and_jacobians(x + hh * k1, u, jacobians=jacobians)
-        k3, J3 = self.f_and_jacobians(x + hh * k2, u, jacobians=jacobians)
-        k4, J4 = self.f_and_jacobians(x + h[..., None] * k3, u, jacobians=jacobians)
-        x_next = x + (h / 6.0)[..., None] * (k1 + 2.0 * (k2 + k3) + k4)
+        u = np.asarray(u, dtype=float)
+        h = np.asarray(h, dtype=float)
+        h_col = h[..., None] if h.ndim else h
+        hh = 0.5 * h_col
+        # The stage points need only f; their Jacobians are then one batched evaluation.
+        k1 = self.f(x, u)
+        x2 = x + hh * k1
+        k2 = self.f(x2, u)
+        x3 = x + hh * k2
+        k3 = self.f(x3, u)
+        x4 = x + h_col * k3
+        k4 = self.f(x4, u)
+        x_next = x + (h_col / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
         if not jacobians:
             return x_next, None
-        # T = [[I, 0], [0, 1]] + c [[D(:, :4), D(:, 4)], [0, 0]]: (..., 5, 5).
+        _, J = self.f_and_jacobians(np.stack([x, x2, x3, x4]), u)
+        J1, J2, J3, J4 = J
+        # T = [[I + c D(:, :4), c D(:, 4)], [0, 1]]: (..., 5, 5).
+        hh3 = hh[..., None] if h.ndim else hh
+        h3 = h_col[..., None] if h.ndim else h_col
         eye5 = np.eye(5)
         T = np.broadcast_to(eye5, batch + (5, 5)).copy()
-        T[..., :4, :] += hh[..., None] * J1
+        T[..., :4, :] += hh3 * J1
         D2 = J2 @ T
-        T[..., :4, :] = eye5[:4] + hh[..., None] * D2
+        T[..., :4, :] = eye5[:4] + hh3 * D2
         D3 = J3 @ T
-        T[..., :4, :] = eye5[:4] + h[..., None, None] * D3
+        T[..., :4, :] = eye5[:4] + h3 * D3
         D4 = J4 @ T
-        G = (h / 6.0)[..., None, None] * (J1 + 2.0 * (D2 + D3) + D4)
+        G = (h3 / 6.0) * (J1 + 2.0 * (D2 + D3) + D4)
         G[..., :, :4] += np.eye(4)
         return x_next, G

@@ -164,6 +164,9 @@ class RtiNmpc:
         self._Pt_N = np.zeros((5, 5))
         self._Pt_N[:4, :4] = self.P
         self._Rw = self.R * self.weights
+        self._QR = np.zeros((N, 6, 6))  # blockdiag(Q~_k, w_k R), the Riccati recursion's stage term
+        self._QR[:, :5, :5] = self._Qt
+        self._QR[:, 5, 5] = self._Rw
         self._theta = self.dt / self.h  # where the next grid's nodes fall in the old intervals
         # The QP, built once: min v^T diag(W) v  s.t.  -u_max - f <= L v <= u_max - f.
         prog = MathematicalProgram()
@@ -171,6 +174,9 @@ class RtiNmpc:
         self.cost = prog.AddQuadraticCost(2.0 * np.eye(N), np.zeros(N), self.v, is_convex=True)
         self.limit_rows = prog.AddLinearConstraint(np.eye(N), -self.limit * np.ones(N), self.limit * np.ones(N), self.v)
         self.prog = prog
+        # Compile (or load from numba's cache) the recursions now, not in the first control step.
+        _riccati(np.zeros((N, 5, 6)), np.zeros((N, 6, 5)), self._QR, self._Pt_N)
+        _forward(np.zeros((N, 5, 5)), np.zeros((N, 5)), np.zeros(5))
 
     # ------------------------------------------------------------------ memory
     def lqr_rollout(self, x: np.ndarray) -> RtiMemory:
@@ -193,11 +199,12 @@ class RtiNmpc:
         fraction theta = dt / h into the old interval k: linear interpolation of the states;
         the new interval k >= 1 straddles old intervals k and k + 1 in proportions
         (1 - theta, theta): the same mix of their inputs and multipliers. Beyond the horizon the
-        plan is continued by clipped LQR (K_h) on the model.
+        plan is continued by clipped LQR (K_h) for one interval h, on the upright linear model (a
+        warm start only: the next SQP step linearises the nonlinear model there).
         """
         X, U, lam, th = memory.X, memory.U, memory.lam, self._theta
         u_end = float(np.clip(-self.K_h @ X[-1], -self.limit, self.limit))
-        X_end = self.model.rk4_step(X[-1], u_end, self.h)
+        X_end = self.A_h @ X[-1] + self.B_h[:, 0] * u_end
         X_next = np.empty_like(X)
         X_next[0] = X[1]
         X_next[1:-1] = (1.0 - th) * X[1:-1] + th * X[2:]
@@ -285,31 +292,16 @@ class RtiNmpc:
         times["linearise"] = time.perf_counter() - t
         # --- backward Riccati recursion on the affine model (TV-LQR of the linearisation).
         t = time.perf_counter()
-        Kt = np.empty((N, 5))  # u_k = -Kt_k [x_k; 1] + v_k
-        W = np.empty(N)
-        Pt = self._Pt_N
-        Qt, Rw = self._Qt, self._Rw
-        for k in range(N - 1, -1, -1):
-            Gm = ABtT[k] @ (Pt @ ABt[k])  # [At bt]^T Pt [At bt], 6 x 6
-            w = Rw[k] + Gm[5, 5]
-            g = Gm[:5, 5]
-            kk = g / w
-            W[k] = w
-            Kt[k] = kk
-            Pt = Qt[k] + Gm[:5, :5] - np.multiply.outer(g, kk)
-        if not (np.all(np.isfinite(Kt)) and np.all(W > 0.0) and np.all(np.isfinite(W))):
+        Gs = _riccati(ABt, ABtT, self._QR, self._Pt_N)
+        W = Gs[:, 5, 5].copy()
+        if not (np.all(np.isfinite(Gs)) and np.all(W > 0.0)):
             raise _Failure("non-finite or non-positive Riccati recursion")
+        Kt = Gs[:, 5, :5] / W[:, None]  # u_k = -Kt_k [x_k; 1] + v_k
         times["riccati"] = time.perf_counter() - t
         # --- forward: x_k = Z_k [v; 1] with Z_0 = [0 .. 0, x_0], Z_{k+1} = Acl_k Z_k + bt_k e_k^T.
         t = time.perf_counter()
         Acl = ABt[:, :, :5] - ABt[:, :, 5:6] * Kt[:, None, :]  # (N, 5, 5)
-        Z = np.zeros((N + 1, 5, N + 1))
-        Z[0, :4, N] = x
-        Z[0, 4, N] = 1.0
-        Bt = ABt[:, :, 5]
-        for k in range(N):
-            np.matmul(Acl[k], Z[k], out=Z[k + 1])
-            Z[k + 1, :, k] = Bt[k]
+        Z = _forward(Acl, np.ascontiguousarray(ABt[:, :, 5]), np.append(x, 1.0))
         # u_k = -Kt_k Z_k [v; 1] + v_k: L = -Kt Z (first N columns) + I, f = the last column.
         Lf = -np.matmul(Kt[:, None, :], Z[:N])[:, 0, :]
         L = Lf[:, :N]
@@ -328,7 +320,16 @@ class RtiNmpc:
         times["qp"] = time.perf_counter() - t
         t = time.perf_counter()
         u_plan = f + L @ v
-        kkt = self._certificate(W, L, u_plan, v, lam)
+        polished = False
+        try:
+            kkt = self._certificate(W, L, u_plan, v, lam)
+        except _Failure:
+            # DAQP stops at its own tolerances (seen: 1e-7 N*m over the limit, far from upright):
+            # solve the equality-constrained QP of its active set exactly and certify that.
+            v, lam = self._polish(W, L, f, lam)
+            u_plan = f + L @ v
+            kkt = self._certificate(W, L, u_plan, v, lam)
+            polished = True
         times["certify"] = time.perf_counter() - t
         vt = np.append(v, 1.0)
         X_plan = Z[:, :4, :] @ vt
@@ -339,6 +340,7 @@ class RtiNmpc:
             "qp_iterations": iterations,
             "n_active": int(np.count_nonzero(lam)),
             "kkt": kkt,
+            "polished": polished,
             "times": times,
         }
         return plan, info
@@ -355,6 +357,23 @@ class RtiNmpc:
             raise _Failure(f"DAQP exit flag {exitflag}")
         lam = np.asarray(qp_info["lam"], dtype=float)
         return np.asarray(v, dtype=float), lam, int(qp_info["iterations"])
+
+    def _polish(self, W, L, f, lam):
+        """min sum W v^2 s.t. (f + L v)_i = sign(lam_i) u_max on DAQP's active set, exactly.
+
+        With H = 2 diag(W): v = -H^-1 L_A^T mu, (L_A H^-1 L_A^T) mu = -(b_A), b_A = s_A u_max - f_A.
+        """
+        active = np.flatnonzero(lam)
+        lam_new = np.zeros_like(lam)
+        if active.size == 0:
+            return np.zeros_like(f), lam_new
+        LA = L[active]
+        Hinv = 0.5 / W
+        b = np.sign(lam[active]) * self.limit - f[active]
+        with np.errstate(all="ignore"):
+            mu = np.linalg.solve((LA * Hinv) @ LA.T, -b)
+        lam_new[active] = mu
+        return -Hinv * (LA.T @ mu), lam_new
 
     def _certificate(self, W, L, u_plan, v, lam) -> dict:
         """The QP's KKT conditions at (v, lam); raises _Failure unless all hold to 1e-9 relative.
@@ -379,6 +398,63 @@ class RtiNmpc:
         ):
             raise _Failure(f"QP answer without KKT certificate {kkt}")
         return kkt
+
+
+def _riccati_py(ABt: np.ndarray, ABtT: np.ndarray, QR: np.ndarray, Pt_N: np.ndarray) -> np.ndarray:
+    """The backward Riccati recursion of the affine model in the augmented state [x; 1].
+
+    Gs_k = [At_k bt_k]^T Pt_{k+1} [At_k bt_k] + blockdiag(Q~_k, w_k R) (6 x 6), from which
+    W_k = Gs_k[5, 5], Kt_k = Gs_k[5, :5] / W_k and Pt_k = Gs_k[:5, :5] - W_k Kt_k^T Kt_k.
+
+    Args:
+        ABt: (N, 5, 6) [At_k | bt_k]. ABtT: (N, 6, 5) its transposes, contiguous.
+        QR: (N, 6, 6) stage weights. Pt_N: (5, 5) terminal weight.
+
+    Returns:
+        Gs (N, 6, 6).
+    """
+    N = ABt.shape[0]
+    Gs = np.empty((N, 6, 6))
+    Pt = Pt_N.copy()
+    for k in range(N - 1, -1, -1):
+        Gk = ABtT[k] @ (Pt @ ABt[k]) + QR[k]
+        Gs[k] = Gk
+        g = Gk[:5, 5].copy()
+        Pt = Gk[:5, :5] - np.outer(g, g) / Gk[5, 5]
+    return Gs
+
+
+def _forward_py(Acl: np.ndarray, Bt: np.ndarray, x0t: np.ndarray) -> np.ndarray:
+    """Z_0 = [0 .. 0, x0t], Z_{k+1} = Acl_k Z_k + Bt_k e_k^T: augmented states as maps of [v; 1].
+
+    Args:
+        Acl: (N, 5, 5) closed-loop augmented matrices. Bt: (N, 5) augmented input columns.
+        x0t: (5,) [x_0; 1].
+
+    Returns:
+        Z (N + 1, 5, N + 1): [x_k; 1] = Z_k [v; 1].
+    """
+    N = Acl.shape[0]
+    Z = np.zeros((N + 1, 5, N + 1))
+    Z[0, :, N] = x0t
+    for k in range(N):
+        Z[k + 1] = Acl[k] @ Z[k]
+        Z[k + 1, :, k] = Bt[k]
+    return Z
+
+
+# The two recursions are the only Python loops over nodes. The same source is compiled by numba
+# when it is installed (the ``fast`` extra; ~1 s once, cached on disk), which takes them from
+# ~0.3 ms to ~0.01 ms per step; a test checks both give the same numbers.
+try:
+    import numba
+
+    _riccati = numba.njit(cache=True)(_riccati_py)
+    _forward = numba.njit(cache=True)(_forward_py)
+    COMPILED = True
+except ImportError:  # pragma: no cover - numba absent
+    _riccati, _forward = _riccati_py, _forward_py
+    COMPILED = False
 
 
 class ConvergedReference:
@@ -425,7 +501,7 @@ class ConvergedReference:
             self.options.SetOption(sid, "Major iterations limit", int(max_iterations))
             self.options.SetOption(sid, "Iterations limit", 100 * int(max_iterations))
             self.options.SetOption(sid, "Major optimality tolerance", 1e-10)
-            self.options.SetOption(sid, "Major feasibility tolerance", 1e-12)
+            self.options.SetOption(sid, "Major feasibility tolerance", 1e-10)
             self.options.SetOption(sid, "Time limit", float(time_limit))
         elif solver == "ipopt":
             self.solver = IpoptSolver()
