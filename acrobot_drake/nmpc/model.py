@@ -135,9 +135,7 @@ class AcrobotModel:
         a, d, e, bb, g1, g2 = self._constants()
         q1, v1, q2, v2 = x[..., 0], x[..., 1], x[..., 2], x[..., 3]
         q12 = q1 + q2
-        s1, c1 = np.sin(q1), np.cos(q1)
-        s2, c2 = np.sin(q2), np.cos(q2)
-        s12, c12 = np.sin(q12), np.cos(q12)
+        s1, s2, c2, s12 = np.sin(q1), np.sin(q2), np.cos(q2), np.sin(q12)
         hs, hc = bb * s2, bb * c2
         M11 = a + 2.0 * hc
         M12 = d + hc
@@ -164,6 +162,7 @@ class AcrobotModel:
         xdot[..., 3] = a2
         if not jacobians:
             return xdot, None
+        c1, c12 = np.cos(q1), np.cos(q12)
         gc12 = g2 * c12
         # r1[:, j], r2[:, j] = d tau / d z_j, z = [q1, v1, q2, v2, u]; the q2 column also
         # carries -dM/dq2 qddot (dM/dq2 = -hs [[2, 1], [1, 0]]).

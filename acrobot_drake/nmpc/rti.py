@@ -97,7 +97,7 @@ class RtiMemory:
         )
 
 
-class _Failure(Exception):
+class RtiFailure(Exception):
     """An SQP step that must not reach Drake (non-finite data, or no KKT certificate)."""
 
 
@@ -244,12 +244,12 @@ class RtiNmpc:
             memory = self.lqr_rollout(x)
         try:
             plan, qp = self.iterate(x, memory)
-        except _Failure as failure:
+        except RtiFailure as failure:
             info.update(reset=True, reset_reason=str(failure))
             memory = self.lqr_rollout(x)
             try:
                 plan, qp = self.iterate(x, memory)
-            except _Failure as second:
+            except RtiFailure as second:
                 info["reset_reason"] += f"; retry: {second}"
                 info.update(fallback=True, qp_iterations=0)
                 plan, qp = memory, {}
@@ -271,7 +271,7 @@ class RtiNmpc:
             (plan, info): the QP's full step as a plan on the same grid, and its diagnostics.
 
         Raises:
-            _Failure: non-finite data anywhere, or a QP answer without a KKT certificate.
+            RtiFailure: non-finite data anywhere, or a QP answer without a KKT certificate.
         """
         N, times = self.N, {}
         t = time.perf_counter()
@@ -281,7 +281,7 @@ class RtiNmpc:
         # --- linearise: one batched RK4 + Jacobians over the N intervals.
         F, G = self.model.rk4_step_and_jacobians(X[:-1], U, self.intervals)
         if not (np.all(np.isfinite(F)) and np.all(np.isfinite(G))):
-            raise _Failure("non-finite linearisation")
+            raise RtiFailure("non-finite linearisation")
         # Augmented affine model [x; 1]: At_k = [[A_k, c_k], [0, 1]], bt_k = [B_k; 0].
         ABt = np.zeros((N, 5, 6))
         ABt[:, :4, :4] = G[:, :, :4]
@@ -295,7 +295,7 @@ class RtiNmpc:
         Gs = _riccati(ABt, ABtT, self._QR, self._Pt_N)
         W = Gs[:, 5, 5].copy()
         if not (np.all(np.isfinite(Gs)) and np.all(W > 0.0)):
-            raise _Failure("non-finite or non-positive Riccati recursion")
+            raise RtiFailure("non-finite or non-positive Riccati recursion")
         Kt = Gs[:, 5, :5] / W[:, None]  # u_k = -Kt_k [x_k; 1] + v_k
         times["riccati"] = time.perf_counter() - t
         # --- forward: x_k = Z_k [v; 1] with Z_0 = [0 .. 0, x_0], Z_{k+1} = Acl_k Z_k + bt_k e_k^T.
@@ -308,7 +308,7 @@ class RtiNmpc:
         L[np.diag_indices(N)] += 1.0
         f = Lf[:, N].copy()
         if not (np.all(np.isfinite(L)) and np.all(np.isfinite(f))):
-            raise _Failure("non-finite condensed QP")
+            raise RtiFailure("non-finite condensed QP")
         times["condense"] = time.perf_counter() - t
         # --- update the Drake program (finite data only), read it back, solve, certify.
         t = time.perf_counter()
@@ -323,7 +323,7 @@ class RtiNmpc:
         polished = False
         try:
             kkt = self._certificate(W, L, u_plan, v, lam)
-        except _Failure:
+        except RtiFailure:
             # DAQP stops at its own tolerances (seen: 1e-7 N*m over the limit, far from upright):
             # solve the equality-constrained QP of its active set exactly and certify that.
             v, lam = self._polish(W, L, f, lam)
@@ -334,7 +334,7 @@ class RtiNmpc:
         vt = np.append(v, 1.0)
         X_plan = Z[:, :4, :] @ vt
         if not (np.all(np.isfinite(X_plan)) and np.all(np.isfinite(u_plan))):
-            raise _Failure("non-finite plan")
+            raise RtiFailure("non-finite plan")
         plan = RtiMemory(X=X_plan, U=u_plan, lam=lam)
         info = {
             "qp_iterations": iterations,
@@ -354,7 +354,7 @@ class RtiNmpc:
         start = np.where(np.isfinite(lam_start), lam_start, 0.0)
         v, _, exitflag, qp_info = daqp.solve(H, cost.b(), A, ub, lb, dual_start=start)
         if exitflag != 1:
-            raise _Failure(f"DAQP exit flag {exitflag}")
+            raise RtiFailure(f"DAQP exit flag {exitflag}")
         lam = np.asarray(qp_info["lam"], dtype=float)
         return np.asarray(v, dtype=float), lam, int(qp_info["iterations"])
 
@@ -376,7 +376,7 @@ class RtiNmpc:
         return -Hinv * (LA.T @ mu), lam_new
 
     def _certificate(self, W, L, u_plan, v, lam) -> dict:
-        """The QP's KKT conditions at (v, lam); raises _Failure unless all hold to 1e-9 relative.
+        """The QP's KKT conditions at (v, lam); raises RtiFailure unless all hold to 1e-9 relative.
 
         For min v^T diag(W) v s.t. -u_max <= u = f + L v <= u_max with multipliers lam (> 0 on
         an upper bound, < 0 on a lower): stationarity 2 W v + L^T lam = 0, primal |u| <= u_max,
@@ -396,7 +396,7 @@ class RtiNmpc:
             and stationarity <= 1e-9 * stat_scale
             and complementarity <= 1e-9 * scale
         ):
-            raise _Failure(f"QP answer without KKT certificate {kkt}")
+            raise RtiFailure(f"QP answer without KKT certificate {kkt}")
         return kkt
 
 
