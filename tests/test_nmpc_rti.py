@@ -207,8 +207,8 @@ def test_same_inputs_same_outputs_bit_for_bit(model):
 
 
 def test_compiled_and_python_recursions_agree(nmpc):
-    # numba compiles the same source as the Python fallback; same operations, so the two agree
-    # to rounding (1e-12 relative) on a real linearisation.
+    # numba compiles scalar-loop forms of the two recursions; the numpy forms are the fallback.
+    # Same arithmetic in another order: rounding only, 1e-12 relative.
     if not rti.COMPILED:
         pytest.skip("numba not installed: only the Python recursions exist")
     rng = np.random.default_rng(3)

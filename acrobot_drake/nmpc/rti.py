@@ -443,14 +443,59 @@ def _forward_py(Acl: np.ndarray, Bt: np.ndarray, x0t: np.ndarray) -> np.ndarray:
     return Z
 
 
-# The two recursions are the only Python loops over nodes. The same source is compiled by numba
-# when it is installed (the ``fast`` extra; ~1 s once, cached on disk), which takes them from
-# ~0.3 ms to ~0.01 ms per step; a test checks both give the same numbers.
+def _riccati_loops(ABt: np.ndarray, ABtT: np.ndarray, QR: np.ndarray, Pt_N: np.ndarray) -> np.ndarray:
+    """:func:`_riccati_py` written as scalar loops, for numba (unused ``ABtT`` kept for one signature)."""
+    N = ABt.shape[0]
+    Gs = np.empty((N, 6, 6))
+    Pt = Pt_N.copy()
+    tmp = np.empty((5, 6))
+    for k in range(N - 1, -1, -1):
+        A = ABt[k]
+        for i in range(5):
+            for j in range(6):
+                acc = 0.0
+                for m in range(5):
+                    acc += Pt[i, m] * A[m, j]
+                tmp[i, j] = acc
+        for i in range(6):
+            for j in range(6):
+                acc = QR[k, i, j]
+                for m in range(5):
+                    acc += A[m, i] * tmp[m, j]
+                Gs[k, i, j] = acc
+        w = Gs[k, 5, 5]
+        for i in range(5):
+            for j in range(5):
+                Pt[i, j] = Gs[k, i, j] - Gs[k, i, 5] * Gs[k, j, 5] / w
+    return Gs
+
+
+def _forward_loops(Acl: np.ndarray, Bt: np.ndarray, x0t: np.ndarray) -> np.ndarray:
+    """:func:`_forward_py` written as scalar loops, for numba."""
+    N = Acl.shape[0]
+    Z = np.zeros((N + 1, 5, N + 1))
+    for i in range(5):
+        Z[0, i, N] = x0t[i]
+    for k in range(N):
+        for i in range(5):
+            for j in range(N + 1):
+                acc = 0.0
+                for m in range(5):
+                    acc += Acl[k, i, m] * Z[k, m, j]
+                Z[k + 1, i, j] = acc
+            Z[k + 1, i, k] = Bt[k, i]
+    return Z
+
+
+# The two recursions are the only loops over nodes. With numba installed (the ``fast`` extra)
+# their scalar-loop forms are compiled (~3 s once, then loaded from numba's on-disk cache):
+# ~0.01 + 0.02 ms per step instead of ~0.3 ms for the numpy forms, which are the fallback. A
+# test checks both give the same numbers.
 try:
     import numba
 
-    _riccati = numba.njit(cache=True)(_riccati_py)
-    _forward = numba.njit(cache=True)(_forward_py)
+    _riccati = numba.njit(cache=True)(_riccati_loops)
+    _forward = numba.njit(cache=True)(_forward_loops)
     COMPILED = True
 except ImportError:  # pragma: no cover - numba absent
     _riccati, _forward = _riccati_py, _forward_py
