@@ -66,18 +66,24 @@ def test_qp_answer_equals_drakes_clarabel_on_the_same_program(nmpc, model):
     assert checked == 3
 
 
-def test_rti_iterated_to_convergence_equals_the_converged_reference(nmpc):
+@pytest.mark.parametrize(
+    "x0, min_active",
+    [([0.03, 0.0, 0.0, 0.0], 40), ([0.015, 0.0, 0.0, 0.0], 1)],
+    ids=["saturated-horizon", "one-active-step"],
+)
+def test_rti_iterated_to_convergence_equals_the_converged_reference(nmpc, x0, min_active):
     # A Gauss-Newton SQP fixed point is a KKT point of the NLP. From x0 = [0.03, 0, 0, 0] (the
     # limit active on 47 of 50 intervals) the full-step iteration converges linearly (measured
-    # rate ~0.05 per iteration) to a rounding floor of ~1e-11 N*m in 11 iterations.
-    x0 = np.array([0.03, 0.0, 0.0, 0.0])
+    # rate ~0.05 per iteration) to a rounding floor of ~1e-11 N*m in 11 iterations; from
+    # [0.015, 0, 0, 0] the limit binds on one interval only.
+    x0 = np.array(x0)
     memory = nmpc.lqr_rollout(x0)
     for _ in range(20):
         new, _ = nmpc.iterate(x0, memory)
         change = np.abs(new.U - memory.U).max()
         memory = new
     assert change < 1e-9
-    assert np.count_nonzero(memory.lam) >= 40  # the limit really is active: a constrained NLP
+    assert np.count_nonzero(memory.lam) >= min_active  # the limit really is active: a constrained NLP
     # IPOPT (tol 1e-12, capped at 200 iterations and 30 s) from its own clipped-LQR guess:
     # an interior point stays ~1e-7 N*m inside the active bounds (measured 1.1e-7), so 1e-6.
     ipopt = ConvergedReference(nmpc, solver="ipopt", max_iterations=200, time_limit=30.0)

@@ -40,6 +40,13 @@ shifted multipliers, and its answer is accepted only with a KKT certificate (pri
 feasibility, stationarity, dual signs, complementarity, each to 1e-9 relative). A test checks
 that Drake's own solver (Clarabel) on the same program gives the same answer.
 
+**Where the time goes** (``python -m acrobot_drake.nmpc.measure``; CPU per step ~0.6 ms median
+on the shared 2-core machine): the batched RK4 linearisation about half, then the condensing,
+the QP (reading the program back, DAQP), the certificate, the program update. The two
+recursions over the horizon (backward Riccati, forward condensing) are the only loops over
+nodes; numba compiles them when installed (``_riccati_loops``, ``_forward_loops``), otherwise
+their numpy forms run (~+0.4 ms).
+
 **Robustness.** A non-finite linearisation, recursion or plan, or a QP without certificate,
 never reaches Drake: the step resets its memory to a clipped-LQR rollout, retries once from
 there, and says so in ``info``; if the retry fails too it applies clipped LQR.
@@ -111,6 +118,8 @@ class RtiNmpc:
         u, memory, info = nmpc.step(x, memory)    # every dt
 
     ``memory`` is an :class:`RtiMemory` (or None for a cold start: a clipped-LQR rollout).
+    The Drake program ``prog`` is scratch: every coefficient is overwritten before each solve,
+    so nothing carries from one step to the next except through ``memory``.
     """
 
     def __init__(
