@@ -48,9 +48,9 @@ def test_f_equals_the_plants_time_derivatives(plant, model):
         np.testing.assert_array_equal(model.f(x, u), xdot)
 
 
-def test_damping_and_actuation_are_read_from_the_urdf(tmp_path):
-    # A URDF with joint damping (not in the shipped one) must change the model exactly as it
-    # changes the plant: nothing is re-typed.
+def test_damping_rotor_inertia_and_actuation_are_read_from_the_urdf(tmp_path):
+    # A URDF with joint damping and a geared rotor inertia (not in the shipped one) must change
+    # the model exactly as it changes the plant: nothing is re-typed.
     text = model_file().read_text()
     text = text.replace(
         '<axis xyz="0 1 0"/>\n  </joint>\n\n  <joint name="elbow"',
@@ -60,11 +60,18 @@ def test_damping_and_actuation_are_read_from_the_urdf(tmp_path):
         '<origin xyz="0 0 1" rpy="0 0 0"/>\n    <axis xyz="0 1 0"/>\n  </joint>',
         '<origin xyz="0 0 1" rpy="0 0 0"/>\n    <axis xyz="0 1 0"/>\n    <dynamics damping="0.1"/>\n  </joint>',
     )
+    text = text.replace(
+        '<actuator name="elbow_motor"/>',
+        '<actuator name="elbow_motor">\n      <drake:rotor_inertia value="0.02"/>\n'
+        '      <drake:gear_ratio value="2.0"/>\n    </actuator>',
+    )
+    text = text.replace('<robot name="acrobot">', '<robot name="acrobot" xmlns:drake="http://drake.mit.edu">')
     path = tmp_path / "damped.urdf"
     path.write_text(text)
     damped_plant = make_plant(model=path)
     damped = AcrobotModel.from_plant(damped_plant)
     assert (damped.b1, damped.b2) == (0.3, 0.1)
+    assert (damped.r1, damped.r2) == (0.0, 0.02 * 2.0**2)  # reflected inertia: rotor * gear ratio^2
     assert (damped.act1, damped.act2) == (0.0, 1.0)
     context = damped_plant.CreateDefaultContext()
     X, U = _random_states(20, seed=2)

@@ -164,8 +164,8 @@ class AcrobotModel:
             return xdot, None
         c1, c12 = np.cos(q1), np.cos(q12)
         gc12 = g2 * c12
-        # r1[:, j], r2[:, j] = d tau / d z_j, z = [q1, v1, q2, v2, u]; the q2 column also
-        # carries -dM/dq2 qddot (dM/dq2 = -hs [[2, 1], [1, 0]]).
+        # r[i, j] = d tau_i / d z_j, z = [q1, v1, q2, v2, u]; the q2 column also carries
+        # -(dM/dq2 qddot)_i (dM/dq2 = -hs [[2, 1], [1, 0]]).
         r = np.empty((2, 5) + xdot.shape[:-1])
         r[0, 0] = g1 * c1 + gc12
         r[0, 1] = 2.0 * hs * v2 - self.b1
