@@ -233,3 +233,24 @@ def test_compiled_and_python_recursions_agree(nmpc):
     x0t = np.append(rng.normal(size=4), 1.0)
     za, zb = rti._forward(Acl, Bt, x0t), rti._forward_py(Acl, Bt, x0t)
     assert np.abs(za - zb).max() <= 1e-12 * np.abs(zb).max()
+
+
+def test_the_certificate_rejects_a_wrong_qp_answer(nmpc):
+    # The KKT check is what makes the QP answer exact: it must refuse an answer 1e-6 off in v, a
+    # multiplier of the wrong sign, and a dropped active constraint (each far above its 1e-9).
+    x = np.array([0.03, 0.0, 0.0, 0.0])
+    memory = nmpc.lqr_rollout(x)
+    nmpc.iterate(x, memory)  # fills the program with this state's QP
+    rows, cost = nmpc.limit_rows.evaluator(), nmpc.cost.evaluator()
+    L, f, W = rows.GetDenseA(), LIMIT - rows.upper_bound(), 0.5 * np.diag(cost.Q())
+    v, lam, _ = nmpc._solve_program(memory.lam)
+    nmpc._certificate(W, L, f + L @ v, v, lam)  # the real answer passes
+    k = int(np.flatnonzero(lam)[0])
+    wrong_sign = lam.copy()
+    wrong_sign[k] = -wrong_sign[k]
+    dropped = lam.copy()
+    dropped[k] = 0.0
+    v_off = v + 1e-6
+    for v_try, lam_try in ((v_off, lam), (v, wrong_sign), (v, dropped)):
+        with pytest.raises(rti.RtiFailure):
+            nmpc._certificate(W, L, f + L @ v_try, v_try, lam_try)
