@@ -100,7 +100,8 @@ def main(argv=None) -> int:
         wall = time.perf_counter() - wall0
         cpu = [i["cpu_time"] for i in infos]
         all_cpu += cpu
-        print(f"\nx0 = {list(x0)}: NMPC balances: {ok} (x(T) = {np.round(x_end, 4)}); clipped LQR balances: {lqr_ok}")
+        print(f"\nx0 = {[float(v) for v in x0]}: NMPC balances: {ok} (x(T) = {np.round(x_end, 4)})")
+        print(f"  clipped LQR balances: {lqr_ok}")
         print(f"  CPU per step  {_percentiles(cpu)}   ({len(cpu)} steps, loop wall {wall:.2f} s incl. plant)")
         print(f"  wall per step {_percentiles([i['times']['total'] for i in infos])}")
         phases = {}
