@@ -189,7 +189,13 @@ class RtiNmpc:
 
     # ------------------------------------------------------------------ memory
     def lqr_rollout(self, x: np.ndarray) -> RtiMemory:
-        """The memory a reset starts from: the RK4 model under clipped LQR (gain K_h) from x."""
+        """The memory a cold start or a reset starts from: the RK4 model under clipped LQR (K_h) from x.
+
+        ~2.5 ms (50 single-state RK4 steps), once per cold start or reset. A rollout on the upright
+        linear model instead (~0.2 ms) was tried and dropped: it is a dynamically infeasible first
+        guess away from upright, and it shrank the measured balancing radii from x1.31 to x1.24
+        clipped LQR's and, once fallen, made every retry fail.
+        """
         X = np.empty((self.N + 1, _N_STATE))
         U = np.empty(self.N)
         X[0] = x
