@@ -27,6 +27,8 @@ _TITLES = {
     "u": "Elbow torque u (held over each control period)",
 }
 _SYMBOLS = {"q1": "q1", "q1dot": "q̇1", "q2": "q2", "q2dot": "q̇2", "u": "u"}
+
+
 def controller_colour(name: str, index: int = 0) -> tuple[float, float, float]:
     """The RGB colour (each in [0, 1]) of a controller instance, the same in
     every figure and viewer: its kind's colour for a kind's default instance,
