@@ -32,9 +32,11 @@ from acrobot_drake.loop.disturbances import DisturbanceConfig, TorquePulse
 from acrobot_drake.loop.estimator import EstimatorConfig
 from acrobot_drake.loop.model_error import ModelErrorConfig
 from acrobot_drake.loop.sensors import SensorConfig
+from acrobot_drake.loop.watchdog import EarlyStopConfig
 
 __all__ = [
     "DisturbanceConfig",
+    "EarlyStopConfig",
     "EstimatorConfig",
     "ModelErrorConfig",
     "Scenario",
@@ -107,6 +109,8 @@ class Scenario:
         estimator: the Kalman filter; disabled = full state feedback.
         disturbances: external torque pulses and bias.
         model_error: scale factors of the simulated plant against the URDF.
+        early_stop: end a run once its outcome is known (lost, or inside a
+            proven invariant set); off by default, on in sweeps.
     """
 
     name: str = "paper"
@@ -127,6 +131,7 @@ class Scenario:
     estimator: EstimatorConfig = dataclasses.field(default_factory=EstimatorConfig)
     disturbances: DisturbanceConfig = dataclasses.field(default_factory=DisturbanceConfig)
     model_error: ModelErrorConfig = dataclasses.field(default_factory=ModelErrorConfig)
+    early_stop: EarlyStopConfig = dataclasses.field(default_factory=EarlyStopConfig)
 
     # Derived values are computed, never stored, so they cannot drift.
     @property

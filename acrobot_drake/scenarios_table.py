@@ -53,7 +53,9 @@ def format_table(comparisons: dict[str, Comparison]) -> str:
             cells = [
                 f"`{scenario_name}`",
                 f"`{controller}`",
-                _cell(m["success"]) if m.get("stopped_at_s") is None else f"**no** (stopped {m['stopped_at_s']:.2f} s)",
+                _cell(m["success"])
+                if m.get("stopped_at_s") is None
+                else f"{_cell(m['success'])} ({m['stop_reason']} at {m['stopped_at_s']:.2f} s)",
                 _cell(m["max_abs_u"]),
                 f"{100 * m['torque_limit_fraction']:.1f}",
                 _cell(m["cost"]),

@@ -17,11 +17,12 @@ from acrobot_drake.loop.closed_loop import (
     run,
     simulate,
 )
-from acrobot_drake.loop.watchdog import RUNAWAY_SPEED
+from acrobot_drake.loop.watchdog import RUNAWAY_SPEED, STOP_REASONS
 
 __all__ = [
     "FEATURES",
     "RUNAWAY_SPEED",
+    "STOP_REASONS",
     "BuiltLoop",
     "ClosedLoop",
     "Trajectory",

@@ -43,7 +43,7 @@ from acrobot_drake.loop.disturbances import Disturbances
 from acrobot_drake.loop.estimator import OutputFeedback
 from acrobot_drake.loop.model_error import ModelError
 from acrobot_drake.loop.motor import Motor
-from acrobot_drake.loop.watchdog import Watchdog
+from acrobot_drake.loop.watchdog import STOP_REASONS, Stopping
 from acrobot_drake.plant import add_plant_with_scene_graph, set_public_state
 from acrobot_drake.state import PUBLIC_STATE_NAMES, PublicStateConverter
 
@@ -51,7 +51,14 @@ from acrobot_drake.state import PUBLIC_STATE_NAMES, PublicStateConverter
 #: motor, whose output the filter needs), the external forces, the
 #: observation chain, the plant's parameters. Adding a feature is one module
 #: and one entry here.
-FEATURES: tuple[LoopFeature, ...] = (ComputationDelay(), Motor(), Disturbances(), OutputFeedback(), ModelError())
+FEATURES: tuple[LoopFeature, ...] = (
+    ComputationDelay(),
+    Motor(),
+    Disturbances(),
+    OutputFeedback(),
+    ModelError(),
+    Stopping(),
+)
 
 
 @dataclasses.dataclass
@@ -110,8 +117,6 @@ def add_closed_loop(*, builder: DiagramBuilder, controller: DiscreteController, 
         signals=[Signal("x", state, PUBLIC_STATE_NAMES)],
     )
     bus.systems["public_state"] = converter
-    watchdog = bus.add("watchdog", Watchdog(dt=dt))
-    builder.Connect(state, watchdog.get_input_port())
     for feature in FEATURES:
         feature.wire(bus, scenario)
     builder.Connect(bus.command, plant.get_actuation_input_port())
@@ -160,9 +165,11 @@ class Trajectory:
             ``x_hat`` (K, 4) and ``y`` (K, 2) when a Kalman filter ran; and
             what else a feature or controller logs.
         columns: signal name -> its CSV columns (() for none).
-        stopped_at: None, or the time (s) the run was stopped because a joint
-            speed exceeded ``RUNAWAY_SPEED`` (the controller lost the acrobot);
-            then K is the number of steps completed and x_final the state at K dt.
+        stopped_at: None, or the time (s) the run was stopped early (then K
+            is the number of steps completed and x_final the state at K dt).
+        stop_reason: None, or why: ``runaway`` (a joint speed exceeded
+            ``RUNAWAY_SPEED``), ``lost`` or ``balanced`` (the early-stop rules,
+            :mod:`acrobot_drake.loop.watchdog`).
     """
 
     controller: str
@@ -173,6 +180,7 @@ class Trajectory:
     signals: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
     columns: dict[str, tuple[str, ...]] = dataclasses.field(default_factory=dict)
     stopped_at: float | None = None
+    stop_reason: str | None = None
 
     @property
     def solve_time(self) -> np.ndarray:
@@ -314,6 +322,8 @@ def run(
         if status.reason() == status.ReturnReason.kReachedTerminationCondition:
             trajectory = read_trajectory(loop, context, num_steps=None)
             trajectory.stopped_at = float(context.get_time())
+            reason = status.message().split(":")[0]
+            trajectory.stop_reason = reason if reason in STOP_REASONS else "runaway"
             return trajectory
         if progress is not None:
             progress(i / len(marks))

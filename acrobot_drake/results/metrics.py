@@ -20,9 +20,11 @@ Definitions (public state, SI units):
   within ``SUCCESS_BAND_RAD`` of upright. None (JSON null: undefined) for a run
   shorter than that window, which could be falling while it is in the band;
   False for a run stopped as a runaway.
-- ``stopped_at_s``: None, or the time the run was stopped because a joint
-  speed exceeded ``acrobot_drake.loop.RUNAWAY_SPEED`` (the other metrics then cover only
-  the steps completed).
+- ``stopped_at_s``, ``stop_reason``: None, or the time the run was stopped
+  early and why (``runaway``: a joint speed exceeded
+  ``acrobot_drake.loop.RUNAWAY_SPEED``; ``lost`` or ``balanced``: the
+  scenario's early-stop rules); the other metrics then cover only the steps
+  completed, and ``success`` is true only for ``balanced``.
 - ``torque_limit_fraction``: the fraction of steps whose applied |u| is at the
   torque limit (within 1e-6 relative); 0 without a limit.
 - ``estimation_rms[s]`` (only when a Kalman filter ran): sqrt(mean_k (x_k -
@@ -69,7 +71,8 @@ def balanced(trajectory: Trajectory, *, dt: float) -> bool | None:
     SUCCESS_WINDOW_S seconds and at the end; None if the run is shorter than
     that window (see the module docstring)."""
     if trajectory.stopped_at is not None:
-        return False
+        # Stopped early: balanced only inside a proven invariant set.
+        return trajectory.stop_reason == "balanced"
     window = max(1, int(round(SUCCESS_WINDOW_S / dt)))
     if trajectory.t.size < window:
         return None
@@ -116,6 +119,7 @@ def compute_metrics(
         "fallbacks": int(np.count_nonzero(trajectory.fallback)),
         "success": balanced(trajectory, dt=dt),
         "stopped_at_s": trajectory.stopped_at,
+        "stop_reason": trajectory.stop_reason,
         "torque_limit_fraction": torque_limit_fraction(u, torque_limit),
     }
     if trajectory.x_hat is not None:

@@ -38,10 +38,10 @@ def figure_subtitle(comparison) -> str:
 def _balanced_text(metrics: dict) -> str:
     if metrics["success"] is None:
         return f"undefined (run < {SUCCESS_WINDOW_S:g} s)"
+    stopped, reason = metrics.get("stopped_at_s"), metrics.get("stop_reason")
     if metrics["success"]:
-        return "yes"
-    stopped = metrics.get("stopped_at_s")
-    return "NO" if stopped is None else f"NO, stopped {stopped:.2f} s"
+        return "yes" if stopped is None else f"yes ({reason} at {stopped:.2f} s)"
+    return "NO" if stopped is None else f"NO, {reason} at {stopped:.2f} s"
 
 
 def _fmt(value) -> str:
