@@ -287,3 +287,17 @@ def test_ellipse_slice_lies_on_the_level_set():
     x[:, 0], x[:, 2] = boundary[:, 0], boundary[:, 1]
     np.testing.assert_allclose(np.einsum("ki,ij,kj->k", x, P, x), 2.0, rtol=1e-12)
     assert ellipse_slice(P, 1e-6, grid) is None  # the slice misses a tiny ellipsoid
+
+
+def test_shipped_example_specs_validate():
+    """Every example spec loads (typed) and validates, and asks for the runs its comment states."""
+    from acrobot_drake.sweep.spec import count_runs, validate_spec, work_items
+
+    folder = ROOT / "acrobot_drake" / "sweep" / "examples"
+    runs = {}
+    for path in sorted(folder.glob("*.yaml")):
+        spec = load_spec(path)
+        validate_spec(spec)
+        runs[path.stem] = count_runs(work_items(spec))
+    # 14 rays x 6 bisection steps x 5 limits x 2 controllers; 5 levels x 9 states x 2; 400 x 2 limits x 2.
+    assert runs == {"rays-vs-limit": 840, "noise": 90, "samples-4d": 1600}

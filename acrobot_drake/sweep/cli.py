@@ -19,7 +19,7 @@ import numpy as np
 from acrobot_drake.sweep.engine import atomic_write_text, run_sweep
 from acrobot_drake.sweep.figures import write_figures
 from acrobot_drake.sweep.spec import ROBUSTNESS_FIELDS, STATE_AXES, GridSlice, SpecError, load_spec
-from acrobot_drake.sweep.summary import summarise, summary_json, summary_markdown
+from acrobot_drake.sweep.summary import summarise, summary_json, summary_markdown, timing
 
 DEFAULT_OUT = Path("results") / "sweep"
 
@@ -182,13 +182,20 @@ def main(argv=None) -> int:
         print(f"stopped with {result.runs_done_now} runs done; continue with --resume", file=sys.stderr)
         return 3
     summary = summarise(result.table, spec)
+    fresh = result.runs_done_now == result.runs_total
+    summary["timing"] = timing(
+        result.table, wall_s=result.wall_s if fresh else None, workers=result.workers if fresh else None
+    )
     atomic_write_text(args.out / "summary.json", summary_json(summary))
     atomic_write_text(args.out / "summary.md", summary_markdown(summary))
     figures = write_figures(result.table, spec, args.out, certificate=certificate)
     print(summary_markdown(summary))
+    overhead = summary["timing"].get("engine_overhead")
+    busy = summary["timing"].get("sum_of_run_wall_s_per_worker")
+    engine = "" if overhead is None else f" (the runs' own wall time / workers: {busy:.1f} s, overhead {overhead:+.0%})"
     print(
         f"{result.runs_total} runs ({result.runs_done_now} computed now) in {result.wall_s:.1f} s on "
-        f"{result.workers or 'no'} workers; wrote {args.out}/runs.parquet, summary.json, summary.md and "
+        f"{result.workers or 'no'} workers{engine}; wrote {args.out}/runs.parquet, summary.json, summary.md and "
         f"{len(figures)} figures",
         file=sys.stderr,
     )

@@ -133,12 +133,27 @@ def item_scenario(base: Scenario, duration: float, item: dict, x0, *, estimate_f
     return sc
 
 
+def _quiet_in_worker() -> None:
+    """In a Dask worker, Drake's INFO lines (the MPC safeguard's "Clarabel returns
+    InsufficientProgress") would interleave with the progress line: keep warnings."""
+    try:
+        from distributed import get_worker
+
+        get_worker()
+    except (ImportError, ValueError):
+        return
+    import logging
+
+    logging.getLogger("drake").setLevel(logging.WARNING)
+
+
 def run_chunk(chunk: dict) -> list[dict]:
     """Runs one chunk of items (in a worker); returns its rows, plain dicts.
 
     A bisection item runs ``steps`` times on its ray: radius r = (lo + hi) / 2
     from lo = 0, hi = max_radius, then lo = r if it balanced, else hi = r.
     """
+    _quiet_in_worker()
     base = _base(chunk["base"])
     rows = []
     for item in chunk["items"]:
@@ -395,7 +410,7 @@ def run_sweep(
             if max_chunks is not None and written >= max_chunks:
                 break
     elif chunks:
-        written = _run_on_dask(payload, chunks, n_workers, scheduler, finished, max_chunks)
+        written, n_workers = _run_on_dask(payload, chunks, n_workers, scheduler, finished, max_chunks)
     complete = set(done_items(out_dir)) >= {item["item"] for item in items}
     table = None
     if complete:
@@ -431,7 +446,8 @@ def read_chunks(out_dir: Path) -> pa.Table:
     return table
 
 
-def _run_on_dask(payload, chunks, n_workers, scheduler, finished, max_chunks) -> int:
+def _run_on_dask(payload, chunks, n_workers, scheduler, finished, max_chunks) -> tuple[int, int]:
+    """Runs the chunks; returns (chunks written, workers the cluster had)."""
     from distributed import Client, LocalCluster, as_completed
 
     cluster = None
@@ -444,6 +460,7 @@ def _run_on_dask(payload, chunks, n_workers, scheduler, finished, max_chunks) ->
         client = Client(scheduler)
     written = 0
     try:
+        n_workers = len(client.scheduler_info()["workers"]) or n_workers
         futures = {}
         for chunk in chunks:
             future = client.submit(run_chunk, {**payload, "items": chunk}, pure=False)
@@ -458,4 +475,4 @@ def _run_on_dask(payload, chunks, n_workers, scheduler, finished, max_chunks) ->
         client.close()
         if cluster is not None:
             cluster.close()
-    return written
+    return written, n_workers

@@ -473,75 +473,82 @@ def work_items(spec: SweepSpec) -> list[dict]:
     and ``axis_value`` (robustness, else "" and nan), ``bisection`` (None or
     {"steps", "max_radius"}), ``runs`` (runs the item costs).
     """
+    # Each point (a grid cell, a ray, a state) is run for every torque limit and
+    # controller next to each other: chunks then mix the controllers, so their
+    # cost and the progress line's rate are even through the sweep.
+    points: list[dict] = []
+    for g, grid in enumerate(spec.grids):
+        va, vb = grid.values()
+        for i, x in enumerate(va):
+            for j, y in enumerate(vb):
+                points.append({"section": "grid", "group": g, "i": i, "j": j, "x0": grid.point(x, y)})
+    for r, rays in enumerate(spec.rays):
+        for i, d in enumerate(rays.unit_directions()):
+            direction = [float(v) for v in d]
+            if rays.method == "bisection":
+                bisection = {"steps": rays.bisection_steps, "max_radius": float(rays.max_radius)}
+                points.append(
+                    {
+                        "section": "ray",
+                        "group": r,
+                        "i": i,
+                        "j": -1,
+                        "x0": [0.0] * 4,
+                        "direction": direction,
+                        "bisection": bisection,
+                        "runs": rays.bisection_steps,
+                    }
+                )
+            else:
+                for j, radius in enumerate(rays.radii):
+                    x0 = [float(radius) * v for v in d]
+                    points.append(
+                        {
+                            "section": "ray",
+                            "group": r,
+                            "i": i,
+                            "j": j,
+                            "x0": x0,
+                            "radius": float(radius),
+                            "direction": direction,
+                        }
+                    )
+    for s, samples in enumerate(spec.samples):
+        for i, x0 in enumerate(samples.states()):
+            points.append({"section": "sample", "group": s, "i": i, "j": -1, "x0": x0})
+    for a, axis in enumerate(spec.robustness):
+        states = axis.states()
+        for i, value in enumerate(axis.values):
+            for j, x0 in enumerate(states):
+                points.append(
+                    {
+                        "section": "robustness",
+                        "group": a,
+                        "i": i,
+                        "j": j,
+                        "x0": x0,
+                        "axis_field": axis.field,
+                        "axis_value": float(value),
+                    }
+                )
     items: list[dict] = []
-
-    def add(**fields):
-        item = {
-            "item": len(items),
-            "radius": math.nan,
-            "direction": [math.nan] * 4,
-            "axis_field": "",
-            "axis_value": math.nan,
-            "bisection": None,
-            "runs": 1,
-        }
-        item.update(fields)
-        item["x0"] = [float(v) for v in item["x0"]]
-        items.append(item)
-
-    for limit in spec.torque_limits:
-        for controller in spec.controllers:
-            common = {"controller": controller, "torque_limit": float(limit)}
-            for g, grid in enumerate(spec.grids):
-                va, vb = grid.values()
-                for i, x in enumerate(va):
-                    for j, y in enumerate(vb):
-                        add(section="grid", group=g, i=i, j=j, x0=grid.point(x, y), **common)
-            for r, rays in enumerate(spec.rays):
-                for i, d in enumerate(rays.unit_directions()):
-                    direction = [float(v) for v in d]
-                    if rays.method == "bisection":
-                        add(
-                            section="ray",
-                            group=r,
-                            i=i,
-                            j=-1,
-                            x0=[0.0] * 4,
-                            direction=direction,
-                            bisection={"steps": rays.bisection_steps, "max_radius": float(rays.max_radius)},
-                            runs=rays.bisection_steps,
-                            **common,
-                        )
-                    else:
-                        for j, radius in enumerate(rays.radii):
-                            x0 = [float(radius) * v for v in d]
-                            add(
-                                section="ray",
-                                group=r,
-                                i=i,
-                                j=j,
-                                x0=x0,
-                                radius=float(radius),
-                                direction=direction,
-                                **common,
-                            )
-            for s, samples in enumerate(spec.samples):
-                for i, x0 in enumerate(samples.states()):
-                    add(section="sample", group=s, i=i, j=-1, x0=x0, **common)
-            for a, axis in enumerate(spec.robustness):
-                states = axis.states()
-                for i, value in enumerate(axis.values):
-                    for j, x0 in enumerate(states):
-                        add(
-                            section="robustness",
-                            group=a,
-                            i=i,
-                            j=j,
-                            x0=x0,
-                            axis_field=axis.field,
-                            axis_value=float(value),
-                            **common,
-                        )
+    for point in points:
+        for limit in spec.torque_limits:
+            for controller in spec.controllers:
+                item = {
+                    "item": len(items),
+                    "controller": controller,
+                    "torque_limit": float(limit),
+                    "radius": math.nan,
+                    "direction": [math.nan] * 4,
+                    "axis_field": "",
+                    "axis_value": math.nan,
+                    "bisection": None,
+                    "runs": 1,
+                }
+                item.update(point)
+                item["x0"] = [float(v) for v in point["x0"]]
+                items.append(item)
     return items
 
 

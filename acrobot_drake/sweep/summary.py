@@ -233,6 +233,33 @@ def summarise(table: pa.Table, spec: SweepSpec) -> dict:
     return summary
 
 
+def timing(table: pa.Table, *, wall_s: float | None = None, workers: int | None = None) -> dict:
+    """Measured run times (not deterministic): median wall and CPU per run by
+    controller and outcome, and the engine's overhead when ``wall_s`` of the
+    whole sweep and its ``workers`` are given (all runs computed by that call)."""
+    cols = columns(table)
+    out: dict = {"per_run": []}
+    for controller in sorted(set(cols["controller"].tolist())):
+        for outcome in OUTCOMES:
+            sel = (cols["controller"] == controller) & (cols["outcome"] == outcome)
+            if sel.any():
+                out["per_run"].append(
+                    {
+                        "controller": controller,
+                        "outcome": outcome,
+                        "runs": int(sel.sum()),
+                        "median_wall_s": float(np.median(cols["run_wall_s"][sel])),
+                        "median_cpu_s": float(np.median(cols["run_cpu_s"][sel])),
+                    }
+                )
+    if wall_s is not None and workers:
+        busy = float(cols["run_wall_s"].sum()) / workers
+        out["sweep_wall_s"] = wall_s
+        out["sum_of_run_wall_s_per_worker"] = busy
+        out["engine_overhead"] = wall_s / busy - 1.0 if busy > 0 else None
+    return out
+
+
 def summary_json(summary: dict) -> str:
     return json.dumps(summary, indent=2, allow_nan=False) + "\n"
 
