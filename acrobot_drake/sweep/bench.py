@@ -43,7 +43,8 @@ def _find(stats: pstats.Stats, suffix: str, name: str) -> tuple[int, float, floa
     """(calls, own time, cumulative time) of a function in the profile, s."""
     calls, own, cumulative = 0, 0.0, 0.0
     for (file, _, func), (_, nc, tt, ct, _) in stats.stats.items():
-        if file.endswith(suffix) and func == name:
+        # Python functions by (file, name); C++ bindings as "<built-in method pydrake....name>".
+        if (file.endswith(suffix) and func == name) or (file == "~" and func.endswith(f".{name}>")):
             calls, own, cumulative = calls + nc, own + tt, cumulative + ct
     return calls, own, cumulative
 
@@ -57,14 +58,14 @@ def profile_run(scenario) -> dict:
     profiler.disable()
     wall = time.perf_counter() - wall
     stats = pstats.Stats(profiler)
-    total = sum(tt for (_, _, _, tt, _) in stats.stats.values())
-    _, advance_own, advance_total = _find(stats, "", "AdvanceTo")
+    total = sum(tt for (_, _, tt, _, _) in stats.stats.values())
+    _, advance_own, advance_total = _find(stats, "~", "AdvanceTo")
     split = {"outcome": row["outcome"], "wall_s": wall, "profiled_s": total, "AdvanceTo_total_s": advance_total}
-    split["AdvanceTo C++ (integrator, plant, loggers, events)"] = advance_own
+    split["AdvanceTo C++ own time (integrator, plant, loggers, events)"] = advance_own
+    split["AdvanceTo Python callbacks (the rest of AdvanceTo)"] = advance_total - advance_own
     for (suffix, name), label in {**CALLBACKS, **PHASES}.items():
         calls, _, cumulative = _find(stats, suffix, name)
-        split[label] = cumulative
-        split[f"{label}: calls"] = calls
+        split[f"{label} [{calls} calls]"] = cumulative
     return split
 
 
@@ -102,7 +103,7 @@ def main(argv=None) -> int:
             split = profile_run(sc)
             print(f"\nprofile of one {key[0]} run that {split.pop('outcome')} (x0 = {sc.x0}):")
             for label, value in split.items():
-                print(f"  {label}: {value:.4g}" if isinstance(value, float) else f"  {label}: {value}")
+                print(f"  {label}: {value:.4g} s" if isinstance(value, float) else f"  {label}: {value}")
     return 0
 
 

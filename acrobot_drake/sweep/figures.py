@@ -172,15 +172,22 @@ def radius_figure(table, spec: SweepSpec, r: int, path: Path) -> Path:
         radii = np.array([ray_radii(cols, spec, r, v, controller)["radius"] for v in limits])  # (L, rays)
         x = np.asarray(xs)[order]
         med, lo, hi = (np.median(radii, axis=1)[order], radii.min(axis=1)[order], radii.max(axis=1)[order])
-        line = ax.plot(x, med, marker="o", label=f"{controller} (median of {radii.shape[1]} rays)")[0]
-        ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.15)
+        line = ax.plot(x, med, marker="o", lw=2, label=f"{controller}: median of {radii.shape[1]} rays")[0]
+        ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.12)
+        for ray in radii[order].T:  # each ray, thin
+            ax.plot(x, ray, color=line.get_color(), lw=0.7, alpha=0.45, marker=".", ms=3)
     ticks = [f"{v:g}" if math.isfinite(v) else "none" for v in np.asarray(limits)[order]]
     ax.set_xticks(np.asarray(xs)[order], ticks)
     ax.set_xlabel("torque limit (N·m)")
     ax.set_ylabel("balanced radius |x0| (mixed rad, rad/s)")
     rays = spec.rays[r]
+    resolution = (
+        f"bisection to {rays.max_radius / 2**rays.bisection_steps:.3g}" if rays.method == "bisection" else "radius grid"
+    )
     ax.set_title(
-        f"{spec.name}: radius along rays ({rays.name or f'rays{r}'}, {rays.method}); band: min–max", fontsize=9
+        f"{spec.name}: balanced radius along rays ({rays.name or f'rays{r}'}, {resolution})\n"
+        "thick: median over rays; thin: each ray; shaded: min–max",
+        fontsize=9,
     )
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
