@@ -301,3 +301,63 @@ def test_shipped_example_specs_validate():
         runs[path.stem] = count_runs(work_items(spec))
     # 14 rays x 6 bisection steps x 5 limits x 2 controllers; 5 levels x 9 states x 2; 400 x 2 limits x 2.
     assert runs == {"rays-vs-limit": 840, "noise": 90, "samples-4d": 1600}
+
+
+def test_summary_areas_ratios_and_ray_radii_from_a_known_table():
+    """A hand-made table: a 3x3 grid where lqr balances 2 cells and mpc those and 1 more,
+    and a radius-grid ray that balances, fails, then balances again (a monotonicity violation)."""
+    from acrobot_drake.sweep.engine import ROW_SCHEMA
+    from acrobot_drake.sweep.summary import summarise
+
+    spec = SweepSpec(
+        controllers=["lqr", "mpc"],
+        grids=[GridSlice(axes=["q1", "q2"], min=[-0.1, -0.2], max=[0.1, 0.2], num=[3, 3])],
+        rays=[RaySet(directions=[[1.0, 0.0, 0.0, 0.0]], method="grid", radii=[0.01, 0.02, 0.03, 0.04])],
+    )
+    rows = []
+    for controller, good in (("lqr", {(1, 1), (0, 2)}), ("mpc", {(1, 1), (0, 2), (2, 0)})):
+        for i in range(3):
+            for j in range(3):
+                ok = (i, j) in good
+                rows.append(
+                    dict(
+                        section="grid",
+                        group=0,
+                        i=i,
+                        j=j,
+                        controller=controller,
+                        torque_limit=3.0,
+                        balanced=ok,
+                        outcome="balanced" if ok else "fell",
+                        item=len(rows),
+                        step=0,
+                    )
+                )
+        for j, (radius, ok) in enumerate(zip([0.01, 0.02, 0.03, 0.04], [True, True, False, True], strict=True)):
+            rows.append(
+                dict(
+                    section="ray",
+                    group=0,
+                    i=0,
+                    j=j,
+                    controller=controller,
+                    torque_limit=3.0,
+                    radius=radius,
+                    balanced=ok,
+                    outcome="balanced" if ok else "fell",
+                    item=len(rows),
+                    step=0,
+                )
+            )
+    import pyarrow as pa
+
+    summary = summarise(pa.Table.from_pylist(rows, schema=ROW_SCHEMA), spec)
+    lqr, mpc = summary["grids"]
+    cell = 0.1 * 0.2  # rad^2 per cell
+    assert (lqr["balanced"], mpc["balanced"]) == (2, 3)
+    assert lqr["area"] == pytest.approx(2 * cell) and mpc["area"] == pytest.approx(3 * cell)
+    assert mpc["ratio_to_lqr"] == pytest.approx(1.5)
+    assert (mpc["only_this"], mpc["only_lqr"]) == (1, 0)
+    assert mpc["area_95"][0] == pytest.approx(wilson(3, 9)[0] * 9 * cell)
+    ray = summary["rays"][0]
+    assert ray["radius"] == [0.02] and ray["upper"] == [0.03] and ray["monotonicity_violations"] == 1

@@ -56,8 +56,11 @@ _DESIGNS: dict[str, object] = {}
 def _design(scenario: Scenario):
     """The scenario's Design, built once per process per non-x0 scenario."""
     validate(scenario)
-    # repr of a dataclass of plain fields is deterministic, and 100x cheaper than its YAML.
-    key = repr(dataclasses.replace(scenario, x0=[0.0, 0.0, 0.0, 0.0]))
+    # The key leaves out what changes per run and not the design (x0, and the
+    # filter's initial estimate a sweep sets from x0). repr of a dataclass of
+    # plain fields is deterministic, and 100x cheaper than its YAML.
+    estimator = dataclasses.replace(scenario.estimator, initial_estimate=[0.0, 0.0, 0.0, 0.0])
+    key = repr(dataclasses.replace(scenario, x0=[0.0, 0.0, 0.0, 0.0], estimator=estimator))
     design = _DESIGNS.get(key)
     if design is None:
         if len(_DESIGNS) >= _CACHE_SIZE:
