@@ -22,7 +22,7 @@ def test_early_stopping_changes_no_label(kind, design):
     # 1e-4: |x| of about 1e-3 near upright), from where every run of these
     # controllers stays balanced; the certified set of acrobot_drake.roa is
     # the one sweeps use. Lost: an angle beyond 1 rad.
-    full = validate(merge_yaml(Scenario(), "{controllers: [%s], torque_limit: 3.0, duration: 5.0}" % kind))
+    full = validate(merge_yaml(Scenario(), f"{{controllers: [{kind}], torque_limit: 3.0, duration: 5.0}}"))
     early = dataclasses.replace(
         full,
         early_stop=dataclasses.replace(

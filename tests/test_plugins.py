@@ -192,3 +192,24 @@ def test_the_mpc_warm_start_is_discrete_state_of_its_context(scenario, design):
     assert held.size > 10 and set(updated[held]) == {-1.0, 1.0}
     assert dict(controller.problem.last_working) == {int(i): float(updated[i]) for i in held}
     assert np.count_nonzero(context.get_discrete_state(working).get_value()) == 0  # the input Context is untouched
+
+
+def test_one_built_diagram_runs_other_seeds_starts_and_plants_as_a_new_build_would():
+    # The per-run values (x0, seed, the filter's initial estimate, model error)
+    # are set in each run's fresh Context: a diagram built once for one of them
+    # gives, for another, the logs a diagram built for that one gives.
+    base = validate(merge_yaml(load_scenario("encoders"), "{duration: 0.3, controllers: [mpc], torque_limit: 3.0}"))
+    other = validate(
+        merge_yaml(
+            base,
+            "{seed: 7, x0: [0.01, 0.0, -0.02, 0.1], estimator: {initial_estimate: [0.01, 0, -0.02, 0]}, "
+            "model_error: {mass_scale: [1.0, 1.1]}}",
+        )
+    )
+    _, design, controllers = prepare(base)
+    reused = run(build(scenario=base, controller=controllers["mpc"]), scenario=other)
+    _, _, fresh_controllers = prepare(other)
+    fresh = run(build(scenario=other, controller=fresh_controllers["mpc"]))
+    _same_logs(reused, fresh)
+    with pytest.raises(ValueError, match="per-run"):
+        run(build(scenario=base, controller=prepare(base)[2]["mpc"]), scenario=dataclasses.replace(other, dt=0.02))

@@ -282,9 +282,27 @@ def build(*, scenario, controller: DiscreteController, meldis_lcm=None) -> Built
     return BuiltLoop(diagram=builder.Build(), loop=loop, scenario=scenario)
 
 
+def structure(scenario):
+    """The part of a scenario a built diagram is made of: the scenario with its
+    per-run values (:data:`PER_RUN_FIELDS`, set in a fresh Context by
+    :func:`run`) replaced by their defaults."""
+    defaults = type(scenario)()
+    estimator = dataclasses.replace(scenario.estimator, initial_estimate=defaults.estimator.initial_estimate)
+    return dataclasses.replace(
+        scenario, **{field: getattr(defaults, field) for field in PER_RUN_FIELDS}, estimator=estimator
+    )
+
+
+#: Scenario values one built diagram can run with, each set in the run's fresh
+#: Context (besides ``estimator.initial_estimate``): the start, the noise seed,
+#: the simulated plant's parameters, and the labels.
+PER_RUN_FIELDS: tuple[str, ...] = ("name", "description", "x0", "seed", "model_error")
+
+
 def run(
     built: BuiltLoop,
     *,
+    scenario=None,
     x0: np.ndarray | None = None,
     realtime_rate: float = 0.0,
     progress: Callable[[float], None] | None = None,
@@ -293,15 +311,26 @@ def run(
     same controller, filter and noise state, whatever ran before.
 
     Args:
+        scenario: this run's scenario (validated), which may differ from the
+            one built only in :data:`PER_RUN_FIELDS` and the filter's initial
+            estimate; the built one by default.
         x0: initial public state (4,), rad and rad/s; the scenario's by default.
         realtime_rate: target real-time rate (0 = as fast as possible).
         progress: called with the fraction of simulated time done, every 10%.
 
     Returns:
         The logged trajectory, ``scenario.num_steps`` rows, or fewer if the run
-        was stopped because the acrobot ran away (``stopped_at`` is then set).
+        was stopped early (``stopped_at`` and ``stop_reason`` are then set).
+
+    Raises:
+        ValueError: ``scenario`` differs from the built one in more than its
+            per-run values.
     """
-    scenario, loop, diagram = built.scenario, built.loop, built.diagram
+    loop, diagram = built.loop, built.diagram
+    if scenario is None:
+        scenario = built.scenario
+    elif structure(scenario) != structure(built.scenario):
+        raise ValueError("this run's scenario differs from the built diagram's beyond its per-run values")
     context = diagram.CreateDefaultContext()
     for feature in FEATURES:
         feature.configure(loop.bus, context, scenario)

@@ -254,6 +254,11 @@ class KalmanFilterSystem(LeafSystem):
     def design(self) -> KalmanDesign:
         return self._design
 
+    def set_initial_estimate(self, context, initial_estimate: np.ndarray) -> None:
+        """Starts this filter's run in ``context`` (its own) from another initial estimate (4,)."""
+        memory = self._design.initial_memory(np.asarray(initial_estimate, dtype=float))
+        context.get_mutable_discrete_state(self._memory).SetFromVector(memory)
+
     def _estimate(self, context) -> np.ndarray:
         memory = context.get_discrete_state(self._memory).get_value()
         first = round(context.get_time() / self._dt) == 0
@@ -339,4 +344,16 @@ class OutputFeedback(LoopFeature):
         bus.feedback = estimator.GetOutputPort("x_hat")
         names = ("q1", "q1dot", "q2", "q2dot")
         bus.signals.append(Signal("x_hat", bus.feedback, tuple(f"{n}_hat" for n in names)))
+        bus.systems["kalman_filter"], bus.systems["encoders"] = estimator, encoders
         bus.signals.append(Signal("y", encoders.GetOutputPort("y"), ("y_q1", "y_q2")))
+
+    def configure(self, bus: LoopBus, root_context, scenario) -> None:
+        """A run's own seed and initial estimate (a diagram built once runs many)."""
+        if not scenario.estimator.enabled:
+            return
+        encoders, kalman = bus.systems["encoders"], bus.systems["kalman_filter"]
+        noise = noise_samples(seed=scenario.seed, std=scenario.sensors.noise_std, count=scenario.num_steps + 1)
+        encoders.set_noise(encoders.GetMyMutableContextFromRoot(root_context), noise)
+        kalman.set_initial_estimate(
+            kalman.GetMyMutableContextFromRoot(root_context), scenario.estimator.initial_estimate
+        )

@@ -110,6 +110,13 @@ class AngleEncoders(LeafSystem):
             self.DeclareStateOutputPort("y", self._held)
             self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self._dt, offset_sec=0.0, update=self._sample)
 
+    def set_noise(self, context, noise: np.ndarray) -> None:
+        """Gives this system's ``context`` (its own) another run's noise, (K, 2) rad, K as built."""
+        noise = np.asarray(noise, dtype=float)
+        if noise.shape != (self._samples, 2):
+            raise ValueError(f"noise must have shape ({self._samples}, 2), got {noise.shape}")
+        context.get_mutable_numeric_parameter(self._noise_index).SetFromVector(noise.ravel())
+
     def read(self, context, x: np.ndarray, k: int) -> np.ndarray:
         """The reading (2,) of public state x at sample k, rad, with the noise of ``context``."""
         if not 0 <= k < self._samples:

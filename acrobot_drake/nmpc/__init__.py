@@ -1,4 +1,4 @@
-"""Nonlinear MPC of the acrobot (issue 13): the analytic model and the real-time iteration.
+"""Nonlinear MPC of the acrobot: the analytic model and the real-time iteration.
 
 - :mod:`acrobot_drake.nmpc.model`: xdot = f(x, u) from the URDF plant's parameters, its
   Jacobians, an RK4 step and its Jacobians, batched over nodes.
