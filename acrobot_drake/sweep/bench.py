@@ -81,9 +81,9 @@ def main(argv=None) -> int:
     sample = items[:: args.stride]
     times: dict[tuple[str, str], list[tuple[float, float]]] = {}
     firsts: dict[tuple[str, str], dict] = {}
-    run_one(item_scenario(base, spec.duration, items[0], items[0]["x0"]))  # warm the per-process cache
+    run_one(item_scenario(base, spec.duration, items[0], items[0]["x0"], lost_angle=spec.lost_angle))  # warm the cache
     for item in sample:
-        sc = item_scenario(base, spec.duration, item, item["x0"])
+        sc = item_scenario(base, spec.duration, item, item["x0"], lost_angle=spec.lost_angle)
         row = run_one(sc)
         key = (item["controller"], row["outcome"])
         times.setdefault(key, []).append((row["run_wall_s"], row["run_cpu_s"]))
