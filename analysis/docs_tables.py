@@ -19,6 +19,10 @@ and what in DIR it reads. DIR holds what those commands write:
     DIR/torque2.5/         python -m acrobot_drake.compare --torque-limit 2.5 --out DIR/torque2.5
     DIR/scenarios/table.md python -m acrobot_drake.scenarios_table --out DIR/scenarios
     DIR/bench/bench.md     python -m acrobot_drake.bench --no-sweep --no-peers --out DIR/bench
+    DIR/bench/nmpc.md      (the same run: its nmpc section)
+    DIR/nmpc_edge/         python -m acrobot_drake.compare --controllers lqr,mpc,nmpc --x0 0.03 0 0 0
+                               --torque-limit 3 --out DIR/nmpc_edge
+    DIR/nmpc_demo/         the same from --x0 0.026 0 0 0, --out DIR/nmpc_demo
     DIR/paper_weights.md   python -m acrobot_drake.paper_weights   (its stdout)
 
 The compare folders are turned into Markdown by ``analysis/reproduction_table.py``
@@ -134,6 +138,19 @@ REGIONS: dict[str, Region] = {
     ),
     "bench_table": Region(
         "python -m acrobot_drake.bench --no-sweep --no-peers --out {dir}/bench", _file("bench/bench.md")
+    ),
+    "nmpc_bench_table": Region(
+        "python -m acrobot_drake.bench --no-sweep --no-peers --out {dir}/bench", _file("bench/nmpc.md")
+    ),
+    "nmpc_edge_table": Region(
+        "python -m acrobot_drake.compare --controllers lqr,mpc,nmpc --x0 0.03 0 0 0 --torque-limit 3 "
+        "--out {dir}/nmpc_edge",
+        _reproduction("nmpc_edge"),
+    ),
+    "nmpc_demo_table": Region(
+        "python -m acrobot_drake.compare --controllers lqr,mpc,nmpc --x0 0.026 0 0 0 --torque-limit 3 "
+        "--out {dir}/nmpc_demo",
+        _reproduction("nmpc_demo"),
     ),
 }
 

@@ -183,3 +183,23 @@ def test_it_balances_at_3_nm_from_a_state_where_clipped_lqr_and_the_linear_mpc_f
     for name in ("lqr", "mpc"):
         assert not metrics[name]["success"]
         assert np.abs(comparison.trajectories[name].x[:, 0]).max() > 2.0
+
+
+@pytest.mark.slow
+def test_the_benchmark_section_replays_the_loop_exactly_and_agrees_with_the_converged_nlp():
+    # 0.4 s from the paper's x0 at 3 N*m (saturated at the start): the bench replays the loop's
+    # steps with the controller's own step function, so its inputs equal the logged ones exactly;
+    # at the reference steps (0, 1, 10, 30) the RTI's first input is within 1e-3 N*m of IPOPT's
+    # converged NLP (measured: 3e-8 at saturated steps, IPOPT's interior offset, 2.2e-4 at step
+    # 10, mid-manoeuvre, where the RTI's plan is one Gauss-Newton step from the optimum).
+    from acrobot_drake.bench.nmpc import nmpc_section
+
+    sc, design, _ = prepare(_scenario(duration=0.4))
+    section = nmpc_section(scenario=sc, design=design, repeats=1, log=lambda m: None)
+    assert section["replay_max_abs_du_vs_loop_Nm"] == 0.0
+    assert section["resets"] == 0 == section["loop_fallbacks"]
+    rows = section["reference"]
+    assert [r["step"] for r in rows] == [0, 1, 10, 30]
+    assert all(r["reference_solved"] for r in rows)
+    assert max(r["abs_du_Nm"] for r in rows) <= 1e-3
+    assert any(abs(r["u_rti_Nm"]) == LIMIT for r in rows)  # the limit binds at some of them

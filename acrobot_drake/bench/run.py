@@ -7,8 +7,13 @@ allowed, as in a controller), timed per control step around the update of the
 program, the solve and the read-out of u_0. Each u_0 is compared with the
 reference solve of the same QP (:class:`acrobot_drake.mpc.ReferenceMpcProblem`).
 
+The ``nmpc`` section (:mod:`acrobot_drake.bench.nmpc`; ``--no-nmpc`` skips it)
+times the nonlinear MPC on its own closed-loop run of the scenario and compares
+its first inputs with the converged NLP on a few of those states.
+
 Writes into ``--out``: ``bench.json`` (every figure, and the machine),
-``bench.md`` (the tables) and ``horizon_sweep.png`` (time per step against N).
+``bench.md`` (the tables), ``horizon_sweep.png`` (time per step against N) and
+``nmpc.md`` (the nmpc section's tables).
 Timing is printed here and never asserted by a test.
 
 Exit status: 0 on success, 2 for bad input (one line on stderr), 1 if the run fails.
@@ -28,6 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
+from acrobot_drake.bench.nmpc import format_markdown as format_nmpc_markdown
+from acrobot_drake.bench.nmpc import nmpc_section
 from acrobot_drake.bench.peers import make_peers
 from acrobot_drake.budget import check_budget, estimate
 from acrobot_drake.checks import ScenarioError
@@ -229,9 +236,14 @@ def run_benchmark(
     sweep_stride: int,
     peers: bool,
     closed_loop: bool,
+    nmpc: bool = False,
     log=print,
 ) -> dict:
-    """Runs the whole benchmark and returns its figures (see the module docstring)."""
+    """Runs the whole benchmark and returns its figures (see the module docstring).
+
+    Args:
+        nmpc: also run the ``nmpc`` section (:mod:`acrobot_drake.bench.nmpc`), under ``report["nmpc"]``.
+    """
     scenario, design, _ = prepare(with_mpc(scenario, horizon=horizon, formulation="active_set", terminal_cost="dare"))
     log(f"state sequence: closed-loop mpc, {scenario.duration:g} s, torque limit {scenario.torque_limit:g} N*m")
     states = state_sequence(scenario, design)
@@ -308,6 +320,8 @@ def run_benchmark(
                     "fallbacks": int(run.fallback.sum()),
                 }
             )
+    if nmpc:
+        report["nmpc"] = nmpc_section(scenario=scenario, design=design, repeats=repeats, log=log)
     return report
 
 
@@ -400,14 +414,18 @@ BENCH_SIGNATURE = "bench.json"
 
 
 def write_report(report: dict, out_dir: Path) -> list[Path]:
-    """Replaces ``out_dir`` with bench.json, bench.md and (with a sweep) horizon_sweep.png, all or nothing."""
+    """Replaces ``out_dir`` with bench.json, bench.md, (with a sweep) horizon_sweep.png and (with the
+    nmpc section) nmpc.md, all or nothing."""
     names = ["bench.json", "bench.md"] + (["horizon_sweep.png"] if "sweep" in report else [])
+    names += ["nmpc.md"] if "nmpc" in report else []
 
     def fill(folder: Path) -> None:
         (folder / "bench.json").write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
         (folder / "bench.md").write_text(format_markdown(report))
         if "sweep" in report:
             plot_sweep(report, folder / "horizon_sweep.png")
+        if "nmpc" in report:
+            (folder / "nmpc.md").write_text(format_nmpc_markdown(report["nmpc"]))
 
     replace_folder(out_dir, fill, signature=BENCH_SIGNATURE)
     return [Path(out_dir) / name for name in names]
@@ -442,7 +460,8 @@ def build_parser() -> argparse.ArgumentParser:
             "closed-loop states, check every input against a reference solve, sweep the horizon and measure "
             "the closed loop's real-time factor."
         ),
-        epilog="Writes bench.json, bench.md and horizon_sweep.png into --out. Peers: pip install -e '.[bench]'.",
+        epilog="Writes bench.json, bench.md, horizon_sweep.png and nmpc.md into --out. Peers: pip install -e "
+        "'.[bench]'.",
     )
     parser.add_argument(
         "--out", type=output_folder, default=DEFAULT_OUT, metavar="DIR", help=f"output folder ({DEFAULT_OUT})"
@@ -467,6 +486,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--no-sweep", action="store_true", help="skip the horizon sweep")
     parser.add_argument("--no-peers", action="store_true", help="skip cvxpy and do-mpc")
     parser.add_argument("--no-closed-loop", action="store_true", help="skip the real-time-factor runs")
+    parser.add_argument(
+        "--no-nmpc", action="store_true", help="skip the nmpc section (time per step, QP iterations, resets, |du|)"
+    )
     return parser
 
 
@@ -519,6 +541,7 @@ def main(argv: list[str] | None = None) -> int:
             sweep_stride=args.sweep_stride,
             peers=not args.no_peers,
             closed_loop=not args.no_closed_loop,
+            nmpc=not args.no_nmpc,
             log=log,
         )
         paths = write_report(report, args.out)
@@ -526,6 +549,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{parser.prog}: error: the benchmark failed: {type(e).__name__}: {e}", file=sys.stderr)
         return 1
     print(format_markdown(report))
+    if "nmpc" in report:
+        print(format_nmpc_markdown(report["nmpc"]))
     print("wrote " + ", ".join(str(p) for p in paths), file=sys.stderr)
     return 0
 

@@ -22,7 +22,9 @@ from acrobot_drake.controllers import lqr, mpc, mpc_paper, nmpc, passive
 from acrobot_drake.controllers.base import ControllerKind, DiscreteController, Step
 
 #: Every controller kind, by name, in the order --help lists them.
-KINDS: dict[str, ControllerKind] = {kind.name: kind for kind in (lqr.KIND, mpc.KIND, mpc_paper.KIND, nmpc.KIND, passive.KIND)}
+KINDS: dict[str, ControllerKind] = {
+    kind.name: kind for kind in (lqr.KIND, mpc.KIND, mpc_paper.KIND, nmpc.KIND, passive.KIND)
+}
 
 #: The type of a scenario's ``controller_configs`` values: any kind's config
 #: (a YAML value says which with its tag, the config's class name).

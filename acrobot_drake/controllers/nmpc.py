@@ -120,18 +120,31 @@ class NmpcController(DiscreteController):
             return None
         return RtiMemory.from_vector(context.get_discrete_state(self._memory_index).get_value(), self._rti.N)
 
+    def advance(self, x: np.ndarray, memory: RtiMemory | None) -> tuple[Step, RtiMemory, dict]:
+        """One control step on plain data, exactly as the update computes it (the benchmark
+        replays a closed-loop run with it).
+
+        Args:
+            x: (4,) public state, rad and rad/s. memory: the previous step's, or None (cold).
+
+        Returns:
+            (the step, the next memory, the RTI's info dict).
+        """
+        u, memory, info = self._rti.step(x, on_branch_of(memory, x))
+        if info["fallback"]:
+            # The retry failed too (or x is not finite): the scenario's clipped LQR.
+            return Step(self._design.saturated_lqr(x) if np.all(np.isfinite(x)) else 0.0, fallback=True), memory, info
+        return Step(u, fallback=bool(info["reset"])), memory, info
+
     def _compute(self, context, x, discrete_state) -> Step:
-        u, memory, info = self._rti.step(x, on_branch_of(self.memory(context), x))
+        step, memory, info = self.advance(x, self.memory(context))
         discrete_state.get_mutable_vector(self._memory_index).SetFromVector(memory.to_vector())
         discrete_state.get_mutable_vector(self._started_index).SetAtIndex(0, 1.0)
         resets = context.get_discrete_state(self._stats_index).get_value()[1] + (1.0 if info["reset"] else 0.0)
         stats = discrete_state.get_mutable_vector(self._stats_index)
         stats.SetAtIndex(0, float(info.get("qp_iterations", 0)))
         stats.SetAtIndex(1, resets)
-        if info["fallback"]:
-            # The retry failed too (or x is not finite): the scenario's clipped LQR.
-            return Step(self._design.saturated_lqr(x) if np.all(np.isfinite(x)) else 0.0, fallback=True)
-        return Step(u, fallback=bool(info["reset"]))
+        return step
 
 
 def on_branch_of(memory: RtiMemory | None, x: np.ndarray) -> RtiMemory | None:
