@@ -132,7 +132,9 @@ def add_scenario_arguments(
         "--horizon",
         type=int,
         metavar="N",
-        help=horizon_help or "horizon in steps of every running controller that has one (default: the scenario's)",
+        help=horizon_help
+        or "horizon of every running controller that has one, in its own intervals (control steps for mpc and "
+        "mpc_paper, h-long intervals for nmpc; default: the scenario's)",
     )
     parser.add_argument(
         "--torque-limit", type=float, metavar="NM", help="|u| limit in N*m, 'inf' for none (default: the scenario's)"
