@@ -625,6 +625,13 @@ class ExactMpcQp:
                     iterations += 1
                     if self.certified(res):
                         return U, working, ExactMpcInfo(iterations, *res, False, "saturated", "certified")
+                first = 1 if f[0] > 0 else -1
+                for sign in (first, -first):
+                    found, its = self._switch_search(x0, sign)
+                    iterations += its
+                    if found is not None:
+                        U, working, res = found
+                        return U, working, ExactMpcInfo(iterations, *res, False, "switch", "certified")
         working = self._daqp_working_set(x0, f)
         iterations += 1
         if working is not None:
@@ -639,6 +646,57 @@ class ExactMpcQp:
         else:
             why.append("daqp: failed")
         return None, zeros, ExactMpcInfo(iterations, primal, stat, dual, np.inf, True, "none", "; ".join(why))
+
+    def _switch_search(self, x0: np.ndarray, first: int):
+        """Bisection over one switch: W_b holds steps < b at ``first`` * limit, frees step b, holds the rest at
+        -``first`` * limit (the shape of the optimal plans of most states the linear MPC cannot bring back).
+
+        One-per-run iterations move such a switch by one step every two iterations (hundreds of iterations when
+        a warm start's switch is far off); here each probe's KKT residuals say which way it must move: the free
+        step beyond the first run's bound or a wrong multiplier in the second run -> later; beyond the second's or
+        a wrong multiplier in the first -> earlier. Nothing guarantees that signal is monotone in b: a probe that
+        points both ways ends the search, and only a certified probe is returned.
+
+        Returns:
+            ((U, working, residuals) or None, probes).
+        """
+        N, limit = self.horizon, self.limit
+        grad, scale = np.empty(N), np.empty(N)
+        lo, hi, probes = 0, N - 1, 0
+        while lo <= hi:
+            b = (lo + hi) // 2
+            working = np.full(N, -first, dtype=np.int8)
+            working[:b] = first
+            working[b] = 0
+            U = self.plan_for(x0, working)
+            primal, stat, dual = _kkt(self.A, self.B, self.K, self.weight, x0, U, working, limit, grad, scale)
+            probes += 1
+            res = (primal, stat, dual, 0.0)
+            if not self.certified(res) and stat > self.tol_s:
+                res = self.kkt(x0, U, working)
+            if self.certified(res):
+                return (U, working, res), probes
+            wrong = working * grad > self.tol_d * scale
+            beyond_first = first * U[b] > limit + self.tol_p
+            beyond_second = -first * U[b] > limit + self.tol_p
+            if beyond_first or beyond_second:
+                # The switch may have no free step: hold step b at the bound it crossed.
+                held = working.copy()
+                held[b] = first if beyond_first else -first
+                U_held = self.plan_for(x0, held)
+                res = self.kkt(x0, U_held, held)
+                probes += 1
+                if self.certified(res):
+                    return (U_held, held, res), probes
+            later = beyond_first or bool(np.any(wrong[b + 1 :]))
+            earlier = beyond_second or bool(np.any(wrong[:b]))
+            if later == earlier:
+                return None, probes
+            if later:
+                lo = b + 1
+            else:
+                hi = b - 1
+        return None, probes
 
     def condensed(self) -> tuple[np.ndarray, np.ndarray]:
         """The condensed pre-stabilised QP's data: (L (N, N), F (N, 4)) with u = F x0 + L v.
