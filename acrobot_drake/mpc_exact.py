@@ -626,8 +626,8 @@ class ExactMpcQp:
                     if self.certified(res):
                         return U, working, ExactMpcInfo(iterations, *res, False, "saturated", "certified")
                 first = 1 if f[0] > 0 else -1
-                for sign in (first, -first):
-                    found, its = self._switch_search(x0, sign)
+                for sign, tail in ((first, 0), (first, -first), (-first, first)):
+                    found, its = self._switch_search(x0, sign, tail)
                     iterations += its
                     if found is not None:
                         U, working, res = found
@@ -647,56 +647,87 @@ class ExactMpcQp:
             why.append("daqp: failed")
         return None, zeros, ExactMpcInfo(iterations, primal, stat, dual, np.inf, True, "none", "; ".join(why))
 
-    def _switch_search(self, x0: np.ndarray, first: int):
-        """Bisection over one switch: W_b holds steps < b at ``first`` * limit, frees step b, holds the rest at
-        -``first`` * limit (the shape of the optimal plans of most states the linear MPC cannot bring back).
+    def _switch_search(self, x0: np.ndarray, first: int, tail: int, guess: int | None = None):
+        """Search over one switch: W_b holds steps < b at ``first`` * limit, frees step b, and holds the rest at
+        ``tail`` * limit (tail = -first: the shape of the optimal plans of most states the linear MPC cannot
+        bring back) or frees them (tail = 0: a saturated start, then the approach).
 
         One-per-run iterations move such a switch by one step every two iterations (hundreds of iterations when
-        a warm start's switch is far off); here each probe's KKT residuals say which way it must move: the free
-        step beyond the first run's bound or a wrong multiplier in the second run -> later; beyond the second's or
-        a wrong multiplier in the first -> earlier. Nothing guarantees that signal is monotone in b: a probe that
-        points both ways ends the search, and only a certified probe is returned.
+        a warm start's switch is far off); here each probe says which way it must move: the free step beyond the
+        first run's bound -> later, beyond the second's -> earlier (then the plan with that step held is tried
+        too: a switch with no free step); within the bounds, a wrong multiplier in the second run -> later, in the
+        first -> earlier. Bisection over b (from ``guess`` if given: steps of 1, 2, 4, ... until the direction
+        turns, then bisection; measured slower here, so not used). Nothing
+        guarantees that signal is monotone in b: a probe that points both ways ends the search, and only a
+        certified probe is returned.
 
         Returns:
             ((U, working, residuals) or None, probes).
         """
-        N, limit = self.horizon, self.limit
+        N = self.horizon
         grad, scale = np.empty(N), np.empty(N)
-        lo, hi, probes = 0, N - 1, 0
-        while lo <= hi:
-            b = (lo + hi) // 2
-            working = np.full(N, -first, dtype=np.int8)
+        probes = [0]
+
+        def probe(b):
+            working = np.full(N, tail, dtype=np.int8)
             working[:b] = first
             working[b] = 0
             U = self.plan_for(x0, working)
-            primal, stat, dual = _kkt(self.A, self.B, self.K, self.weight, x0, U, working, limit, grad, scale)
-            probes += 1
+            primal, stat, dual = _kkt(self.A, self.B, self.K, self.weight, x0, U, working, self.limit, grad, scale)
+            probes[0] += 1
             res = (primal, stat, dual, 0.0)
             if not self.certified(res) and stat > self.tol_s:
                 res = self.kkt(x0, U, working)
             if self.certified(res):
-                return (U, working, res), probes
-            wrong = working * grad > self.tol_d * scale
-            beyond_first = first * U[b] > limit + self.tol_p
-            beyond_second = -first * U[b] > limit + self.tol_p
+                return 0, (U, working, res)
+            beyond_first = first * U[b] > self.limit + self.tol_p
+            beyond_second = tail != 0 and tail * U[b] > self.limit + self.tol_p
             if beyond_first or beyond_second:
-                # The switch may have no free step: hold step b at the bound it crossed.
-                held = working.copy()
-                held[b] = first if beyond_first else -first
-                U_held = self.plan_for(x0, held)
-                res = self.kkt(x0, U_held, held)
-                probes += 1
-                if self.certified(res):
-                    return (U_held, held, res), probes
-            later = beyond_first or bool(np.any(wrong[b + 1 :]))
-            earlier = beyond_second or bool(np.any(wrong[:b]))
-            if later == earlier:
-                return None, probes
-            if later:
-                lo = b + 1
+                if tail != 0:
+                    # The switch may have no free step: hold step b at the bound it crossed.
+                    held = working.copy()
+                    held[b] = first if beyond_first else tail
+                    U_held = self.plan_for(x0, held)
+                    res = self.kkt(x0, U_held, held)
+                    probes[0] += 1
+                    if self.certified(res):
+                        return 0, (U_held, held, res)
+                return (1 if beyond_first else -1), None
+            wrong = working * grad > self.tol_d * scale
+            later, earlier = bool(np.any(wrong[b + 1 :])), bool(np.any(wrong[:b]))
+            return (None if later == earlier else 1 if later else -1), None
+
+        lo, hi = 0, N - 1
+        if guess is not None:
+            b = min(max(int(guess), 0), N - 1)
+            direction, found = probe(b)
+            if direction is None or found is not None:
+                return found, probes[0]
+            lo, hi = (b + 1, N - 1) if direction > 0 else (0, b - 1)
+        step = 1
+        while guess is not None and lo <= hi:  # gallop away from the guess until the direction turns
+            c = b + direction * step
+            if not lo <= c <= hi:
+                break
+            d, found = probe(c)
+            if d is None or found is not None:
+                return found, probes[0]
+            if d != direction:
+                lo, hi = (b + 1, c - 1) if direction > 0 else (c + 1, b - 1)
+                break
+            b = c
+            lo, hi = (b + 1, hi) if direction > 0 else (lo, b - 1)
+            step *= 2
+        while lo <= hi:
+            c = (lo + hi) // 2
+            d, found = probe(c)
+            if d is None or found is not None:
+                return found, probes[0]
+            if d > 0:
+                lo = c + 1
             else:
-                hi = b - 1
-        return None, probes
+                hi = c - 1
+        return None, probes[0]
 
     def condensed(self) -> tuple[np.ndarray, np.ndarray]:
         """The condensed pre-stabilised QP's data: (L (N, N), F (N, 4)) with u = F x0 + L v.
