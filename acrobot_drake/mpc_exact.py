@@ -18,27 +18,47 @@ free inputs solves it exactly in O(N) with 4x4 algebra, in the pre-stabilised va
 and the tail of the plan is exactly the LQR's). No dense factorisation is formed, so nothing squares cond(L_W)
 (Drake's equality-constrained QP solver, used by :class:`~acrobot_drake.mpc.ActiveSetMpcProblem`, does).
 
-**Which working set.** Primal-dual active-set iterations (violated free steps join W, held steps whose
-multiplier has the wrong sign leave, all at once), from the caller's previous W shifted by one step (warm) or from
-the steps where the LQR plan breaks the limit (cold). If those cycle or hit their iteration cap, a primal
-active-set method (one step joins or leaves per iteration, the cost falls monotonically, no cycling) finishes from
-the best point seen. If even that does not certify, DAQP (a dual active-set QP solver in C, on the condensed
-pre-stabilised QP) proposes a W, which is polished by the same recursion and certified the same way. Only if that
-fails too does :meth:`ExactMpcQp.solve` return ``U = None`` with ``info.fallback = True``: a plan is never returned
-unless it passed the check below.
+**Which working set.** In order, each stage's plan returned only if the certificate below passes:
+
+1. The LQR plan F x0, if it respects the limit (W empty; 84% of closed-loop steps): one matrix-vector product.
+2. Primal-dual active-set iterations (violated free steps join W, held steps whose multiplier has the wrong sign
+   leave, all at once; at most 6), from the caller's previous W shifted by one step (warm) or from the steps where
+   the LQR plan breaks the limit (cold). Usually 1-3 iterations near upright; they cycle on long saturated plans.
+3. The whole horizon at +limit, then at -limit (fallen and spinning states).
+4. A search over one switch (:meth:`ExactMpcQp._switch_search`): a run at one bound, one free step, then free
+   steps or a run at the other bound, bisected on the switching step (the shape of most unrecoverable plans).
+5. "One-per-run" iterations from the same start as 2: violated free steps join, and in each run of steps held at
+   one bound only the step with the largest wrong multiplier leaves (slower, never cycled on a state tried).
+6. DAQP (a dual active-set QP solver in C) on the condensed pre-stabilised QP proposes a W, polished by the
+   recursion.
+
+Only if all fail does :meth:`ExactMpcQp.solve` return ``U = None`` with ``info.fallback = True``: a plan is never
+returned unless it passed the certificate. (Bertsekas' projected Newton method with this recursion was tried
+for stage 5 and dropped: 50-800 iterations on these states, its clipped Newton steps being tiny.)
 
 **The certificate (every answer).** Independently of the recursion, the returned plan U is rolled out through the
 dynamics, v_k = u_k + K x_k, and the gradient of the full QP's cost w.r.t. every u_j is computed by an adjoint
 pass; then: every |u_k| <= limit (primal, 1e-9 relative), the gradient vanishes on the free steps
 (stationarity, relative to the rounding scale of its own terms) and has the sign of a valid multiplier on the held
 steps (dual feasibility). Those are the KKT conditions of the convex QP, so a certified plan is its unique optimum
-(up to the tolerances).
+(up to the tolerances). Where a free step precedes a long held run, the cost's curvature in that step is huge
+(~1e41 at N = 800) and rounding of u alone breaks the relative stationarity test; then a Newton refinement on
+those few steps decides (:meth:`ExactMpcQp.kkt`).
 
-**Why this and not DAQP alone.** DAQP is the well-kept library that fits this QP (and is kept as the last
-proposer and as a benchmark peer), but on the condensed QP it works with L_W L_W^T and its answer at long
-saturated plans is not exact to 1e-6 N*m by itself (FINDINGS.md); the O(N) recursion is both the exact polish and,
-run inside an active-set loop, faster than one DAQP solve. The loops are compiled with numba (a well-kept JIT
-compiler for numpy code): in plain Python the per-step 4x4 recursion costs ~1 ms per pass.
+**Why this and not DAQP alone.** DAQP is the well-kept library that fits this QP best (and it is kept as the last
+proposer and as a benchmark peer): its proposed active sets were right on every state tried. But it adds one
+constraint per iteration, 200-400 iterations on long saturated plans, 5-14 ms per solve here at N = 200; the O(N)
+recursion inside the stages above is both the exact polish and ~10x faster. The loops are compiled with numba (a
+well-kept JIT compiler for numpy code): in plain Python one 4x4 recursion over N = 200 costs ~1 ms.
+
+**Known limits (measured).** At N = 800 a few far states still end in a fallback (flagged, no plan): 2 of 30
+box x20 states at 1 N*m and 3 of 30 fallen states at 10 N*m (none of 30 per set at N = 25, or at N = 800 in
+the other sets tried), each after 0.3-0.5 s in the DAQP stage; the reference solve fails on such states too (the
+predicted state grows by ~1e21 over a saturated horizon of 800 steps). At N = 800 a solve takes ~2-3 ms CPU in the
+saturated regimes (the recursion is O(N)). Where the reference's own polish succeeded on
+stiff plans (a free step before a long held run), it and this solver have the same W, and the reference's plan
+has the larger KKT residual (1e-9 relative against 1e-16); they then differ by up to ~3e-6 N*m over the plan
+(1.3e-7 N*m in u_0 on the 2.5 N*m closed loop).
 
 The instance holds only constants; the working set is the caller's to keep (e.g. in a Drake Context).
 """
