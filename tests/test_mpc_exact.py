@@ -236,3 +236,32 @@ def test_a_solver_failure_returns_a_flag_never_an_unchecked_plan(design, monkeyp
     U, working, info = qp.solve(x)
     assert not info.fallback and info.method == "daqp"
     assert qp.certified(qp.kkt(x, U, working))
+
+
+def test_refined_certificate_on_a_stiff_plan(design):
+    # N = 800, a box x3 state at 3 N*m whose optimal plan holds 11 steps, frees one, and holds the 788 others:
+    # the cost's curvature in the free step is ~7e41, so the plain relative stationarity test fails on rounding
+    # alone (measured 8e-5) and the Newton refinement certifies it (step ~4e-15 N*m). Independent evidence that
+    # the plan is the optimum: by a plain rollout, moving the free input by +-1e-9 N*m, or any held input by
+    # 1e-9 N*m into the box, raises the cost (a convex QP: no feasible descent direction along the axes).
+    from acrobot_drake.mpc_exact import _kkt
+
+    horizon = 800
+    qp = make_qp(design, 3.0, horizon)
+    x = box_states(np.random.default_rng(4), 3, 3)[1]
+    U, working, info = qp.solve(x)
+    assert not info.fallback and 0 < info.step <= 1e-12
+    grad, scale = np.empty(horizon), np.empty(horizon)
+    _, plain_stationarity, _ = _kkt(qp.A, qp.B, qp.K, qp.weight, x, U, working, 3.0, grad, scale)
+    assert plain_stationarity > qp.tol_s
+    free = np.flatnonzero(working == 0)
+    held = np.flatnonzero(working != 0)
+    assert free.size == 1 and held.size == horizon - 1
+    base = sum_v2(design, x, U)
+    for j, moves in [(free[0], (1e-9, -1e-9))] + [
+        (k, (-working[k] * 1e-9,)) for k in (0, held[10], held[11], held[400])
+    ]:
+        for move in moves:
+            V = U.copy()
+            V[j] += move
+            assert sum_v2(design, x, V) > base, (j, move)
