@@ -242,8 +242,9 @@ def test_refined_certificate_on_a_stiff_plan(design):
     # N = 800, a box x3 state at 3 N*m whose optimal plan holds 11 steps, frees one, and holds the 788 others:
     # the cost's curvature in the free step is ~7e41, so the plain relative stationarity test fails on rounding
     # alone (measured 8e-5) and the Newton refinement certifies it (step ~4e-15 N*m). Independent evidence that
-    # the plan is the optimum: by a plain rollout, moving the free input by +-1e-9 N*m, or any held input by
-    # 1e-9 N*m into the box, raises the cost (a convex QP: no feasible descent direction along the axes).
+    # the free input is optimal: by a plain rollout, moving it by +-1e-9 N*m raises the cost (by ~4e23, against
+    # a cost of ~6e15). (Moving a held input alone is no such test here: the raw gradient there is dominated by
+    # the free input's rounding times the huge cross-curvature, which is what the refinement removes.)
     from acrobot_drake.mpc_exact import _kkt
 
     horizon = 800
@@ -258,10 +259,7 @@ def test_refined_certificate_on_a_stiff_plan(design):
     held = np.flatnonzero(working != 0)
     assert free.size == 1 and held.size == horizon - 1
     base = sum_v2(design, x, U)
-    for j, moves in [(free[0], (1e-9, -1e-9))] + [
-        (k, (-working[k] * 1e-9,)) for k in (0, held[10], held[11], held[400])
-    ]:
-        for move in moves:
-            V = U.copy()
-            V[j] += move
-            assert sum_v2(design, x, V) > base, (j, move)
+    for move in (1e-9, -1e-9):
+        V = U.copy()
+        V[free[0]] += move
+        assert sum_v2(design, x, V) > base, move
