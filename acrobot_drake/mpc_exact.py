@@ -480,6 +480,7 @@ class ExactMpcQp:
         self.F = F
         self.max_pdas_iterations = int(max_pdas_iterations)
         self.max_run_iterations = 2 * N + 10 if max_run_iterations is None else int(max_run_iterations)
+        self.max_short_run_iterations = 10  # stage 5a, before the switch search
         self.tol_p = tol_primal * max(1.0, self.limit) if np.isfinite(self.limit) else np.inf
         self.tol_s = float(tol_stationarity)
         self.tol_d = float(tol_dual)
@@ -598,11 +599,8 @@ class ExactMpcQp:
         grad, scale = np.empty(N), np.empty(N)
         history = np.empty((max(self.max_pdas_iterations, self.max_run_iterations), N), dtype=np.int8)
         iterations, why = 0, []
-        for method, cap, one_per_run in (
-            ("pdas", self.max_pdas_iterations, False),
-            ("one-per-run", self.max_run_iterations, True),
-        ):
-            working = start.copy()
+
+        def run(working, cap, one_per_run):
             status, its, primal, stat, dual = _active_set(
                 self.A,
                 self.B,
@@ -627,31 +625,58 @@ class ExactMpcQp:
                 scale,
                 history,
             )
-            iterations += its
-            if status == _CERTIFIED:
-                return U, working, ExactMpcInfo(iterations, primal, stat, dual, 0.0, False, method, "certified")
+            res = (primal, stat, dual, 0.0)
             if status == _INEXACT:
                 res = self.kkt(x0, U, working)
                 if self.certified(res):
-                    return U, working, ExactMpcInfo(iterations, *res, False, method, "certified (refined)")
-            why.append(f"{method}: {_STATUS_TEXT[status]}")
-            if method == "pdas":
-                # Fallen or spinning states often need the whole horizon at one bound, which one-per-run
-                # iterations reach only one step per two iterations: try both such plans first.
-                for sign in (1, -1):
-                    working = np.full(N, sign, dtype=np.int8)
-                    U = np.full(N, sign * self.limit)
-                    res = self.kkt(x0, U, working)
-                    iterations += 1
-                    if self.certified(res):
-                        return U, working, ExactMpcInfo(iterations, *res, False, "saturated", "certified")
-                first = 1 if f[0] > 0 else -1
-                for sign, tail in ((first, 0), (first, -first), (-first, first)):
-                    found, its = self._switch_search(x0, sign, tail)
-                    iterations += its
-                    if found is not None:
-                        U, working, res = found
-                        return U, working, ExactMpcInfo(iterations, *res, False, "switch", "certified")
+                    status = _CERTIFIED
+            return status, its, res
+
+        # Stage 2: primal-dual iterations.
+        working = start.copy()
+        status, its, res = run(working, self.max_pdas_iterations, False)
+        iterations += its
+        if status == _CERTIFIED:
+            return U, working, ExactMpcInfo(iterations, *res, False, "pdas", "certified")
+        why.append(f"pdas: {_STATUS_TEXT[status]}")
+        # Stage 3: the whole horizon at one bound.
+        for sign in (1, -1):
+            working = np.full(N, sign, dtype=np.int8)
+            res = self.kkt(x0, np.full(N, sign * self.limit), working)
+            iterations += 1
+            if self.certified(res):
+                return (
+                    np.full(N, sign * self.limit),
+                    working,
+                    ExactMpcInfo(iterations, *res, False, "saturated", "certified"),
+                )
+        # Stage 5a: a few one-per-run iterations (they finish most plans that are no single switch).
+        working = start.copy()
+        short = min(self.max_short_run_iterations, self.max_run_iterations)
+        status, its, res = run(working, short, True)
+        iterations += its
+        if status == _CERTIFIED:
+            return U, working, ExactMpcInfo(iterations, *res, False, "one-per-run", "certified")
+        # Stage 4: one switch.
+        first = 1 if f[0] > 0 else -1
+        families = [(first, 0), (first, -first), (-first, first)]
+        if np.any(start == -first):  # the start already switches: that family first
+            families[0], families[1] = families[1], families[0]
+        for sign, tail in families:
+            found, its = self._switch_search(x0, sign, tail)
+            iterations += its
+            if found is not None:
+                U_found, working_found, res = found
+                return U_found, working_found, ExactMpcInfo(iterations, *res, False, "switch", "certified")
+        why.append("switch: none certified")
+        # Stage 5b: the rest of the one-per-run iterations, from where 5a stopped.
+        if status != _CYCLE:
+            status, its, res = run(working, self.max_run_iterations - short, True)
+            iterations += its
+            if status == _CERTIFIED:
+                return U, working, ExactMpcInfo(iterations, *res, False, "one-per-run", "certified")
+        why.append(f"one-per-run: {_STATUS_TEXT[status]}")
+        primal, stat, dual = res[:3]
         working = self._daqp_working_set(x0, f)
         iterations += 1
         if working is not None:

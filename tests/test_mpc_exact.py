@@ -224,12 +224,14 @@ def test_without_a_limit_the_plan_is_the_lqr_plan(design):
 
 
 def test_a_solver_failure_returns_a_flag_never_an_unchecked_plan(design, monkeypatch):
-    # With the active-set loops capped at one iteration each and DAQP "failing", a hard state cannot be solved:
+    # With the active-set loops capped at one iteration each, the switch search and DAQP "failing", a hard state
+    # cannot be solved:
     # the answer is U = None and info.fallback, not a plan. With DAQP allowed, DAQP's working set, polished and
     # certified, gives the reference's plan.
     x, _, _ = _long_saturated_state(make_qp(design, 3.0))
     qp = make_qp(design, 3.0, max_pdas_iterations=1, max_run_iterations=1)
     monkeypatch.setattr(qp, "_daqp_working_set", lambda x0, f: None)
+    monkeypatch.setattr(qp, "_switch_search", lambda x0, first, tail: (None, 1))
     U, working, info = qp.solve(x)
     assert U is None and info.fallback and not working.any()
     monkeypatch.undo()
