@@ -421,7 +421,13 @@ class ExactMpcInfo:
 class ExactMpcQp:
     """The MPC QP with the DARE terminal cost, solved exactly and certified at every state.
 
-    Built once from plain arrays; holds only constants. ``solve(x0, warm)`` returns ``(U, working, info)``.
+    Built once from plain arrays (or :meth:`from_program`); holds only constants. Use::
+
+        qp = ExactMpcQp(Ad=Ad, Bd=Bd, Q=Q, R=R, K=K, S=S, torque_limit=3.0, horizon=200)
+        U, working, info = qp.solve(x0, warm=working)  # warm: the previous step's working set, or None
+        u0 = U[0] if not info.fallback else saturated_lqr(x0)  # the caller counts info.fallback
+
+    ``working`` (N,) int8 is the caller's to keep between steps (e.g. in the Drake Context).
     """
 
     def __init__(
@@ -447,9 +453,8 @@ class ExactMpcQp:
                 1/(N*m)^2. K (1, 4): the DLQR gain (u = -K x). S (4, 4): the DARE solution, the terminal weight.
             torque_limit: |u| bound, N*m (> 0; inf for none).
             horizon: N >= 1 steps.
-            max_pdas_iterations: primal-dual iterations (all wrong-signed steps leave at once) before the
-                one-per-run iterations start again from the same working set.
-            max_run_iterations: one-per-run iterations (default 2 N + 10) before DAQP proposes a working set.
+            max_pdas_iterations: primal-dual iterations (stage 2 of the module docstring).
+            max_run_iterations: one-per-run iterations in all (stage 5, default 2 N + 10) before DAQP (stage 6).
             tol_primal: |u| may exceed the limit by this fraction of it (1e-9: far below 1e-6 N*m).
             tol_stationarity, tol_dual: relative to the rounding scale of the gradient's terms (see ``_kkt``).
         """
@@ -579,6 +584,12 @@ class ExactMpcQp:
         """
         x0 = np.ascontiguousarray(x0, dtype=float)
         N = self.horizon
+        if x0.shape != (_NX,):
+            raise ValueError(f"x0 must have shape ({_NX},), got {x0.shape}")
+        if warm is not None:
+            warm = np.asarray(warm)
+            if warm.shape != (N,) or not np.all(np.isin(warm, (-1, 0, 1))):
+                raise ValueError(f"warm must be an int8 array of shape ({N},) in {{-1, 0, 1}}")
         f = self.F @ x0
         zeros = np.zeros(N, dtype=np.int8)
         if not np.all(np.isfinite(f)):
@@ -589,7 +600,7 @@ class ExactMpcQp:
                 return f, zeros, ExactMpcInfo(0, *res, False, "lqr", "certified")
         start = np.zeros(N, dtype=np.int8)
         if warm is not None and np.any(warm[1:] != 0):
-            start[: N - 1] = np.asarray(warm, dtype=np.int8)[1:]
+            start[: N - 1] = warm[1:].astype(np.int8)
         else:
             start[f > self.limit] = 1
             start[f < -self.limit] = -1
