@@ -54,8 +54,9 @@ well-kept JIT compiler for numpy code): in plain Python one 4x4 recursion over N
 **Known limits (measured).** At N = 800 a few far states still end in a fallback (flagged, no plan): 2 of 30
 box x20 states at 1 N*m and 3 of 30 fallen states at 10 N*m (none of 30 per set at N = 25, or at N = 800 in
 the other sets tried), each after 0.3-0.5 s in the DAQP stage; the reference solve fails on such states too (the
-predicted state grows by ~1e21 over a saturated horizon of 800 steps). At N = 800 a solve takes ~2-3 ms CPU in the
-saturated regimes (the recursion is O(N)). Where the reference's own polish succeeded on
+predicted state grows by ~1e21 over a saturated horizon of 800 steps). At N = 800 a solve takes up to ~3 ms CPU
+in the saturated regimes (the recursion is O(N)), except where the DAQP stage is reached (59 ms for one box x1
+state at 3 N*m, certified). Where the reference's own polish succeeded on
 stiff plans (a free step before a long held run), it and this solver have the same W, and the reference's plan
 has the larger KKT residual (1e-9 relative against 1e-16); they then differ by up to ~3e-6 N*m over the plan
 (1.3e-7 N*m in u_0 on the 2.5 N*m closed loop).
