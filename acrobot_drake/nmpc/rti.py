@@ -502,7 +502,7 @@ def _forward_loops(Acl: np.ndarray, Bt: np.ndarray, x0t: np.ndarray) -> np.ndarr
     return Z
 
 
-# The two recursions are the only loops over nodes. With numba installed (the ``fast`` extra)
+# The two recursions are the only loops over nodes. With numba (a dependency; importable or not)
 # their scalar-loop forms are compiled (~3 s once, then loaded from numba's on-disk cache):
 # ~0.01 + 0.02 ms per step instead of ~0.3 ms for the numpy forms, which are the fallback. A
 # test checks both give the same numbers.
