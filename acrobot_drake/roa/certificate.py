@@ -180,7 +180,7 @@ def polynomial_closed_loop(K: np.ndarray, x_vars=None, *, degree: int = TAYLOR_D
         return Polynomial(TaylorExpand(_expression(e), origin, degree), x_vars)
 
     Mp = [[taylor(M[i, j]) for j in range(2)] for i in range(2)]
-    u = Polynomial(_expression(-(K @ x_vars)), x_vars)
+    u = Polynomial(_linear_form(-K, x_vars), x_vars)
     rhs = [u * B[i] - taylor(Cv[i]) + taylor(tau_g[i]) for i in range(2)]
     det = truncate(Mp[0][0] * Mp[1][1] - Mp[0][1] * Mp[1][0])
     d0 = det.Evaluate(origin)
@@ -202,6 +202,16 @@ def _expression(value):
     from pydrake.symbolic import Expression
 
     return value if isinstance(value, Expression) else Expression(value)
+
+
+def _linear_form(c: np.ndarray, x):
+    """c^T x as a symbolic Expression (numpy's object matmul warns on Variables)."""
+    from pydrake.symbolic import Expression
+
+    total = Expression(0.0)
+    for ci, xi in zip(c, x, strict=True):
+        total += float(ci) * xi
+    return total
 
 
 def _quadratic_form(P: np.ndarray, x):

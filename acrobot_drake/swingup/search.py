@@ -1,0 +1,256 @@
+"""A plain simulation of swing-up with hand-off, and the gain search that picked the shipped gains.
+
+``python -m acrobot_drake.swingup.search`` runs the grid below at 5 N*m from
+hanging (x0 = [pi, 0, 0, 0]) and prints every gain set that swings up and
+balances, fastest first. The simulation is a plain-float fixed-step RK4 of the
+closed-form model (:mod:`acrobot_drake.swingup.energy`), the torque held for each
+control period dt, so it is fast enough for a search; the project's Drake closed
+loop confirms the result (tests/test_swingup_law.py).
+
+Hand-off: at each sample t_k the (wrapped) state is tested against the
+certified set {x^T P x <= rho} (:mod:`acrobot_drake.roa`); inside it the clipped
+LQR u = clip(-K x) takes over. It hands back to the swing-up law only if the
+state leaves the larger set {x^T P x <= exit_factor * rho} (hysteresis, so a
+sampled-data step just across the boundary does not chatter).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import sys
+import time
+
+import numpy as np
+
+from acrobot_drake.swingup.energy import AcrobotModel
+from acrobot_drake.swingup.law import SpongSwingUp, SwingUpGains
+
+#: Balanced: |q1|, |q2| (wrapped) <= this, rad, over the last BALANCE_WINDOW_S of the run (as acrobot_drake.metrics).
+BALANCE_BAND_RAD = 0.1
+BALANCE_WINDOW_S = 1.0
+
+
+def wrap_state(x: np.ndarray) -> np.ndarray:
+    """Public state with q1, q2 wrapped to [-pi, pi]."""
+    out = np.array(x, dtype=float)
+    for i in (0, 2):
+        out[i] -= 2.0 * math.pi * round(out[i] / (2.0 * math.pi))
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class HandOff:
+    """The balancing controller and its certified set (plain arrays).
+
+    Attributes:
+        K: (4,) LQR gain, public order, u = -K x (N*m per unit state).
+        P: (4, 4) the certificate's quadratic form. rho: its level (x^T P x <= rho is the set).
+        torque_limit: N*m. exit_factor: hand back to swing-up beyond x^T P x > exit_factor * rho.
+    """
+
+    K: np.ndarray
+    P: np.ndarray
+    rho: float
+    torque_limit: float
+    exit_factor: float = 4.0
+
+    def level(self, x_wrapped: np.ndarray) -> float:
+        return float(x_wrapped @ self.P @ x_wrapped)
+
+
+@dataclasses.dataclass
+class SwingUpRun:
+    """Outcome of one plain simulation.
+
+    Attributes:
+        entry_time: first t_k (s) at which the state was inside the certified set, or None.
+        peak_abs_u: max |u| applied, N*m.
+        balanced: |q| <= BALANCE_BAND_RAD over the last BALANCE_WINDOW_S and in balance mode at the end.
+        handoffs: number of switches swing-up -> balance.
+        t, x, u, mode: the sampled trajectory (K,), (K, 4), (K,), (K,) (mode 1 = balance), if recorded.
+    """
+
+    entry_time: float | None
+    peak_abs_u: float
+    balanced: bool
+    handoffs: int
+    t: np.ndarray | None = None
+    x: np.ndarray | None = None
+    u: np.ndarray | None = None
+    mode: np.ndarray | None = None
+
+
+def _rk4_held(model: AcrobotModel, x: tuple, u: float, dt: float, substeps: int) -> tuple:
+    h = dt / substeps
+    f = model.derivative
+    for _ in range(substeps):
+        k1 = f(x, u)
+        x2 = tuple(xi + 0.5 * h * ki for xi, ki in zip(x, k1, strict=True))
+        k2 = f(x2, u)
+        x3 = tuple(xi + 0.5 * h * ki for xi, ki in zip(x, k2, strict=True))
+        k3 = f(x3, u)
+        x4 = tuple(xi + h * ki for xi, ki in zip(x, k3, strict=True))
+        k4 = f(x4, u)
+        x = tuple(xi + h / 6.0 * (a + 2.0 * b + 2.0 * c + d) for xi, a, b, c, d in zip(x, k1, k2, k3, k4, strict=True))
+    return x
+
+
+def simulate_swingup(
+    *,
+    law: SpongSwingUp,
+    handoff: HandOff,
+    x0,
+    duration: float = 30.0,
+    dt: float = 0.01,
+    substeps: int = 4,
+    record: bool = False,
+    stop_when_settled: bool = True,
+) -> SwingUpRun:
+    """Swing-up law until the certified set, then clipped LQR; plain RK4, u held on [t_k, t_k + dt).
+
+    Args:
+        law: the swing-up law (its torque limit is applied to its output).
+        handoff: the balancing controller and its set (its torque limit clips the LQR).
+        x0: (4,) public initial state. duration: s. dt: control period, s. substeps: RK4 steps per period.
+        stop_when_settled: end early once in balance mode with x^T P x <= 1e-6 * rho (then it stays
+            balanced: the set is invariant and the state has converged); the outcome is unchanged.
+    """
+    num_steps = int(round(duration / dt))
+    window = int(round(BALANCE_WINDOW_S / dt))
+    x = tuple(float(v) for v in x0)
+    K = np.asarray(handoff.K, dtype=float).ravel()
+    limit = handoff.torque_limit
+    mode = 0
+    entry, peak, handoffs = None, 0.0, 0
+    ts, xs, us, ms = [], [], [], []
+    recent_ok = []
+    for k in range(num_steps):
+        xw = wrap_state(np.array(x))
+        level = handoff.level(xw)
+        if mode == 0 and level <= handoff.rho:
+            mode, handoffs = 1, handoffs + 1
+            if entry is None:
+                entry = k * dt
+        elif mode == 1 and level > handoff.exit_factor * handoff.rho:
+            mode = 0
+        if mode == 1:
+            u = float(np.clip(-K @ xw, -limit, limit))
+        else:
+            u = law.torque(xw)
+        peak = max(peak, abs(u))
+        if record:
+            ts.append(k * dt)
+            xs.append(xw)
+            us.append(u)
+            ms.append(mode)
+        recent_ok.append(mode == 1 and abs(xw[0]) <= BALANCE_BAND_RAD and abs(xw[2]) <= BALANCE_BAND_RAD)
+        if stop_when_settled and not record and mode == 1 and level <= 1e-6 * handoff.rho:
+            return SwingUpRun(entry_time=entry, peak_abs_u=peak, balanced=True, handoffs=handoffs)
+        x = _rk4_held(law.model, x, u, dt, substeps)
+        if not all(math.isfinite(v) and abs(v) < 1e6 for v in x):
+            break
+    xw = wrap_state(np.array(x))
+    ok_end = mode == 1 and abs(xw[0]) <= BALANCE_BAND_RAD and abs(xw[2]) <= BALANCE_BAND_RAD
+    balanced = bool(ok_end and len(recent_ok) >= window and all(recent_ok[-window:]))
+    run = SwingUpRun(entry_time=entry, peak_abs_u=peak, balanced=balanced, handoffs=handoffs)
+    if record:
+        run.t, run.x, run.u, run.mode = np.array(ts), np.array(xs), np.array(us), np.array(ms)
+    return run
+
+
+#: Perturbations of the hanging state: x0 = [pi, 0, 0, 0] + N(0, PERTURBATION_STD^2) per coordinate (rad, rad/s).
+PERTURBATION_STD = 0.05
+#: The seed of the perturbed starts every report uses.
+STARTS_SEED = 2026
+
+
+def perturbed_starts(count: int, *, seed: int = STARTS_SEED, std: float = PERTURBATION_STD) -> np.ndarray:
+    """``count`` seeded starts near hanging, (count, 4): [pi, 0, 0, 0] + N(0, std^2) per coordinate."""
+    rng = np.random.default_rng(seed)
+    return np.array([math.pi, 0.0, 0.0, 0.0]) + rng.normal(scale=std, size=(count, 4))
+
+
+#: The shipped gains at 5 N*m, from ``python -m acrobot_drake.swingup.search`` (see its output in the report).
+SHIPPED_GAINS = SwingUpGains(
+    energy_gain=1.59, energy_sine_gain=20.3, energy_sine_limit=1.93, kp=8.13, kd=6.84, torque_limit=5.0
+)
+
+
+def evaluate(law: SpongSwingUp, handoff: HandOff, starts: np.ndarray, *, duration: float = 30.0) -> list[SwingUpRun]:
+    """One plain run per start."""
+    return [simulate_swingup(law=law, handoff=handoff, x0=x0, duration=duration) for x0 in starts]
+
+
+def _random_gains(rng: np.random.Generator, limit: float) -> SwingUpGains:
+    # Parametrised by what sets the behaviour: in the aligned regime the elbow's speed follows a_e / k_d, so
+    # dE~/dt ~ -2.45 (k_s / k_d) E~ sin^2 q1: the ratio k_s / k_d is the energy regulation's rate.
+    kd = float(10 ** rng.uniform(0, 1))
+    return SwingUpGains(
+        energy_gain=float(10 ** rng.uniform(-0.5, 0.5)),
+        energy_sine_gain=kd * float(10 ** rng.uniform(0, 1)),
+        energy_sine_limit=float(10 ** rng.uniform(0, 1.3)) if rng.uniform() < 0.7 else math.inf,
+        kp=float(10 ** rng.uniform(-0.3, 1)),
+        kd=kd,
+        torque_limit=limit,
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--torque-limit", type=float, default=5.0, help="N*m (default 5)")
+    parser.add_argument("--duration", type=float, default=30.0, help="s (default 30)")
+    parser.add_argument("--samples", type=int, default=300, help="random gain sets to try (default 300)")
+    parser.add_argument("--seed", type=int, default=5, help="seed of the random gain sets (default 5)")
+    parser.add_argument("--screen", type=int, default=3, help="perturbed starts in the first screen (default 3)")
+    parser.add_argument("--starts", type=int, default=20, help="perturbed starts for the finalists (default 20)")
+    parser.add_argument("--finalists", type=int, default=8, help="gain sets evaluated on all starts (default 8)")
+    parser.add_argument("--shipped-only", action="store_true", help="evaluate only SHIPPED_GAINS on --starts starts")
+    args = parser.parse_args(argv)
+    from acrobot_drake.lqr import design_for
+    from acrobot_drake.roa import certify
+    from acrobot_drake.scenario import Scenario
+    from acrobot_drake.swingup.energy import model_from_urdf
+
+    scenario = Scenario(torque_limit=args.torque_limit)
+    design = design_for(scenario)
+    cert = certify(scenario)
+    handoff = HandOff(K=design.K[0], P=cert.P_array, rho=cert.rho, torque_limit=args.torque_limit)
+    model = model_from_urdf()
+    start, cpu = time.perf_counter(), time.process_time()
+    starts = perturbed_starts(args.starts)
+    if args.shipped_only:
+        finalists = [dataclasses.replace(SHIPPED_GAINS, torque_limit=args.torque_limit)]
+    else:
+        rng = np.random.default_rng(args.seed)
+        screen = perturbed_starts(args.screen, seed=STARTS_SEED + 1)
+        scored = []
+        for _ in range(args.samples):
+            gains = _random_gains(rng, args.torque_limit)
+            runs = evaluate(SpongSwingUp(model=model, gains=gains), handoff, screen, duration=args.duration)
+            ok = [r for r in runs if r.balanced]
+            if ok:
+                scored.append((-len(ok), float(np.median([r.entry_time for r in ok])), gains))
+        scored.sort(key=lambda item: item[:2])
+        finalists = [gains for *_, gains in scored[: args.finalists]]
+    print(
+        f"certified set x'Sx <= {cert.rho:.4g} (limit level {cert.rho_limit:.4g}); "
+        f"{args.starts} starts [pi, 0, 0, 0] + N(0, {PERTURBATION_STD}^2), seed {STARTS_SEED}"
+    )
+    print("energy_gain energy_sine_gain energy_sine_limit kp kd | balanced | entry median / max s | peak |u|")
+    for gains in finalists:
+        runs = evaluate(SpongSwingUp(model=model, gains=gains), handoff, starts, duration=args.duration)
+        ok = [r for r in runs if r.balanced]
+        entries = [r.entry_time for r in ok]
+        median = f"{np.median(entries):.2f} / {max(entries):.2f}" if entries else "- / -"
+        print(
+            f"{gains.energy_gain:.3g} {gains.energy_sine_gain:.3g} {gains.energy_sine_limit:.3g} {gains.kp:.3g} "
+            f"{gains.kd:.3g} | {len(ok)}/{len(runs)} | {median} | {max(r.peak_abs_u for r in runs):.2f}"
+        )
+    print(f"{time.perf_counter() - start:.1f} s wall, {time.process_time() - cpu:.1f} s CPU", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
