@@ -7,7 +7,7 @@ wrapped state is inside the SOS-certified set {x^T S x <= rho}
 (:func:`acrobot_drake.roa.certify`), then the clipped LQR; it hands back to the
 swing-up law only beyond exit_factor * rho. The mode is discrete state.
 
-    PYTHONPATH=$PWD python scripts/swingup_drake_loop.py [--starts 20] [--duration 30]
+    PYTHONPATH=$PWD python scripts/swingup_drake_loop.py [--starts 20] [--duration 30] [--seed 2026]
 
 runs ``--starts`` seeded perturbed starts (``acrobot_drake.swingup.search.perturbed_starts``)
 plus the exact hanging state at 5 N*m with the shipped gains, and prints, per
@@ -31,7 +31,7 @@ from acrobot_drake.roa import certify
 from acrobot_drake.scenario import Scenario
 from acrobot_drake.simulate import simulate
 from acrobot_drake.swingup import SpongSwingUp, model_from_urdf
-from acrobot_drake.swingup.search import SHIPPED_GAINS, HandOff, perturbed_starts
+from acrobot_drake.swingup.search import SHIPPED_GAINS, STARTS_SEED, HandOff, perturbed_starts
 
 
 class SwingUpThenLqr(DiscreteController):
@@ -98,9 +98,10 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--starts", type=int, default=20)
     parser.add_argument("--duration", type=float, default=30.0)
+    parser.add_argument("--seed", type=int, default=STARTS_SEED, help="seed of the perturbed starts")
     args = parser.parse_args(argv)
     print(f"gains: {dataclasses.asdict(SHIPPED_GAINS)}")
-    starts = np.vstack([[np.pi, 0.0, 0.0, 0.0], perturbed_starts(args.starts)])
+    starts = np.vstack([[np.pi, 0.0, 0.0, 0.0], perturbed_starts(args.starts, seed=args.seed)])
     ok_count, entries, wall, cpu = 0, [], time.perf_counter(), time.process_time()
     for i, x0 in enumerate(starts):
         scenario, handoff, _, trajectory = run(x0, duration=args.duration)

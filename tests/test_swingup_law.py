@@ -116,9 +116,9 @@ def _load_script():
     return module
 
 
-#: A perturbed start (perturbed_starts(20)[START]) that the shipped gains swing up in 7.06 s in the project's loop,
+#: A perturbed start (perturbed_starts(20)[START]) that the shipped gains swing up in 11.64 s in the project's loop,
 #: and a duration that covers its entry plus a few seconds of balance (keeps the test short).
-START, DURATION = 13, 12.0
+START, DURATION = 3, 16.0
 
 
 @pytest.fixture(scope="module")

@@ -1,8 +1,9 @@
 """A plain simulation of swing-up with hand-off, and the gain search that picked the shipped gains.
 
-``python -m acrobot_drake.swingup.search`` runs the grid below at 5 N*m from
-hanging (x0 = [pi, 0, 0, 0]) and prints every gain set that swings up and
-balances, fastest first. The simulation is a plain-float fixed-step RK4 of the
+``python -m acrobot_drake.swingup.search`` draws random gain sets (seeded), screens
+them at 5 N*m on a few perturbed hanging starts, and prints the best ones' share of
+20 seeded perturbed starts that swing up and balance within 30 s, their entry
+times into the certified set and peak |u| (``--holdout 100``: also on 100 other starts). The simulation is a plain-float fixed-step RK4 of the
 closed-form model (:mod:`acrobot_drake.swingup.energy`), the torque held for each
 control period dt, so it is fast enough for a search; the project's Drake closed
 loop confirms the result (tests/test_swingup_law.py).
@@ -172,9 +173,12 @@ def perturbed_starts(count: int, *, seed: int = STARTS_SEED, std: float = PERTUR
     return np.array([math.pi, 0.0, 0.0, 0.0]) + rng.normal(scale=std, size=(count, 4))
 
 
-#: The shipped gains at 5 N*m, from ``python -m acrobot_drake.swingup.search`` (see its output in the report).
+#: The shipped gains at 5 N*m: the search's finalists (``python -m acrobot_drake.swingup.search --holdout 100``,
+#: printed to 3 significant digits) ranked by their share of 100 held-out starts (seed 7): 94 of 100 balanced
+#: within 30 s in the plain simulation, entry median 18.7 s. The search's ranking on 20 starts is noisy: the
+#: swing is chaotic, so rounding a gain to 3 digits moved a set from 19/20 to 17/20.
 SHIPPED_GAINS = SwingUpGains(
-    energy_gain=1.59, energy_sine_gain=20.3, energy_sine_limit=1.93, kp=8.13, kd=6.84, torque_limit=5.0
+    energy_gain=1.14, energy_sine_gain=15.0, energy_sine_limit=math.inf, kp=3.77, kd=8.64, torque_limit=5.0
 )
 
 
@@ -201,11 +205,14 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--torque-limit", type=float, default=5.0, help="N*m (default 5)")
     parser.add_argument("--duration", type=float, default=30.0, help="s (default 30)")
-    parser.add_argument("--samples", type=int, default=300, help="random gain sets to try (default 300)")
+    parser.add_argument("--samples", type=int, default=150, help="random gain sets to try (default 150)")
     parser.add_argument("--seed", type=int, default=5, help="seed of the random gain sets (default 5)")
-    parser.add_argument("--screen", type=int, default=3, help="perturbed starts in the first screen (default 3)")
+    parser.add_argument("--screen", type=int, default=4, help="perturbed starts in the first screen (default 4)")
     parser.add_argument("--starts", type=int, default=20, help="perturbed starts for the finalists (default 20)")
     parser.add_argument("--finalists", type=int, default=8, help="gain sets evaluated on all starts (default 8)")
+    parser.add_argument(
+        "--holdout", type=int, default=0, help="also run each finalist on this many held-out starts (seed 7)"
+    )
     parser.add_argument("--shipped-only", action="store_true", help="evaluate only SHIPPED_GAINS on --starts starts")
     args = parser.parse_args(argv)
     from acrobot_drake.lqr import design_for
@@ -238,7 +245,8 @@ def main(argv: list[str] | None = None) -> int:
         f"certified set x'Sx <= {cert.rho:.4g} (limit level {cert.rho_limit:.4g}); "
         f"{args.starts} starts [pi, 0, 0, 0] + N(0, {PERTURBATION_STD}^2), seed {STARTS_SEED}"
     )
-    print("energy_gain energy_sine_gain energy_sine_limit kp kd | balanced | entry median / max s | peak |u|")
+    holdout = perturbed_starts(args.holdout, seed=7) if args.holdout else None
+    print("energy_gain energy_sine_gain energy_sine_limit kp kd | balanced | entry median / max s | peak |u| [| held]")
     for gains in finalists:
         runs = evaluate(SpongSwingUp(model=model, gains=gains), handoff, starts, duration=args.duration)
         ok = [r for r in runs if r.balanced]
@@ -246,8 +254,15 @@ def main(argv: list[str] | None = None) -> int:
         median = f"{np.median(entries):.2f} / {max(entries):.2f}" if entries else "- / -"
         print(
             f"{gains.energy_gain:.3g} {gains.energy_sine_gain:.3g} {gains.energy_sine_limit:.3g} {gains.kp:.3g} "
-            f"{gains.kd:.3g} | {len(ok)}/{len(runs)} | {median} | {max(r.peak_abs_u for r in runs):.2f}"
+            f"{gains.kd:.3g} | {len(ok)}/{len(runs)} | {median} | {max(r.peak_abs_u for r in runs):.2f}",
+            end="",
         )
+        if holdout is not None:
+            held = evaluate(SpongSwingUp(model=model, gains=gains), handoff, holdout, duration=args.duration)
+            held_ok = [r.entry_time for r in held if r.balanced]
+            held_median = f", entry median {np.median(held_ok):.2f} s" if held_ok else ""
+            print(f" | {len(held_ok)}/{len(held)}{held_median}", end="")
+        print()
     print(f"{time.perf_counter() - start:.1f} s wall, {time.process_time() - cpu:.1f} s CPU", file=sys.stderr)
     return 0
 
