@@ -17,8 +17,10 @@ term in the desired elbow acceleration (Spong uses k E~ q1dot): once the links
 are nearly aligned (q2 ~ 0), u ~ h2 - (M12/M11) h1 = c sin q1 with c = 2.45 N*m here,
 so dE/dt = q2dot u ~ c sin(q1) q2dot, and driving the elbow against E~ sin q1
 removes an energy error at a rate ~ E~ sin^2 q1. u_e alone stalls there (q2dot ~ 0).
-Measured on the plain simulation, Spong's q1dot form did not make E~ converge on
-this acrobot (E~ grew with one sign of k and drifted with the other), the sine form did.
+Measured on the plain simulation from a start on the rigid-pendulum orbit with
+E~ = 0.77 J (k_p = 10, k_d = 6): Spong's +k E~ q1dot made E~ grow (to 1.6 J in 12 s
+at k = 0.3), the opposite sign let it fall slowly (to 0.12 J in 14 s at k = 1), and
+-k_s E~ sin q1 at k_s = 10 entered the certified set at 12 s.
 
 Why it pumps: the acrobot is frictionless, so dE/dt = q2dot * u (the power of the
 only actuated joint). Unclipped,

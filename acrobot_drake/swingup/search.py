@@ -3,16 +3,24 @@
 ``python -m acrobot_drake.swingup.search`` draws random gain sets (seeded), screens
 them at 5 N*m on a few perturbed hanging starts, and prints the best ones' share of
 20 seeded perturbed starts that swing up and balance within 30 s, their entry
-times into the certified set and peak |u| (``--holdout 100``: also on 100 other starts). The simulation is a plain-float fixed-step RK4 of the
-closed-form model (:mod:`acrobot_drake.swingup.energy`), the torque held for each
-control period dt, so it is fast enough for a search; the project's Drake closed
-loop confirms the result (tests/test_swingup_law.py).
+times into the certified set and peak |u| (``--holdout 100``: also on 100 other
+starts). The simulation is a plain-float fixed-step RK4 of the closed-form model
+(:mod:`acrobot_drake.swingup.energy`), the torque held for each control period dt,
+so it is fast enough for a search; the project's Drake closed loop confirms the
+result (``scripts/swingup_drake_loop.py``, tests/test_swingup_law.py).
 
 Hand-off: at each sample t_k the (wrapped) state is tested against the
 certified set {x^T P x <= rho} (:mod:`acrobot_drake.roa`); inside it the clipped
 LQR u = clip(-K x) takes over. It hands back to the swing-up law only if the
 state leaves the larger set {x^T P x <= exit_factor * rho} (hysteresis, so a
 sampled-data step just across the boundary does not chatter).
+
+Why hand-off takes long: the certified set of the project's LQR is thin (its
+thinnest semi-axis is 0.004 in S's stiffest direction). Along the rigid
+pendulum's orbit into the upright (q2 = q2dot = 0), min x^T S x / rho is 0.73 for
+an energy error of 0.01 J and 1.9 for 0.03 J, and 0.84 for a q2 offset of 0.01
+rad at E~ = 0 (measured): the swing-up must bring E~ to ~0.01 J of 49 J and the
+links to ~0.01 rad of alignment before the set catches it.
 """
 
 from __future__ import annotations
