@@ -30,7 +30,7 @@ from acrobot_drake.metrics import balanced
 from acrobot_drake.roa import certify
 from acrobot_drake.scenario import Scenario
 from acrobot_drake.simulate import simulate
-from acrobot_drake.swingup import SpongSwingUp, model_from_urdf
+from acrobot_drake.swingup import SpongSwingUp, SwingUpGains, model_from_urdf
 from acrobot_drake.swingup.search import SHIPPED_GAINS, STARTS_SEED, HandOff, perturbed_starts
 
 
@@ -99,12 +99,21 @@ def main(argv=None) -> int:
     parser.add_argument("--starts", type=int, default=20)
     parser.add_argument("--duration", type=float, default=30.0)
     parser.add_argument("--seed", type=int, default=STARTS_SEED, help="seed of the perturbed starts")
+    parser.add_argument(
+        "--gains", default=None, help="KE,KS,AMAX,KP,KD,LIMIT instead of the shipped gains (AMAX may be inf)"
+    )
     args = parser.parse_args(argv)
-    print(f"gains: {dataclasses.asdict(SHIPPED_GAINS)}")
+    gains = SHIPPED_GAINS
+    if args.gains:
+        ke, ks, amax, kp, kd, limit = (float(v) for v in args.gains.split(","))
+        gains = SwingUpGains(
+            energy_gain=ke, energy_sine_gain=ks, energy_sine_limit=amax, kp=kp, kd=kd, torque_limit=limit
+        )
+    print(f"gains: {dataclasses.asdict(gains)}")
     starts = np.vstack([[np.pi, 0.0, 0.0, 0.0], perturbed_starts(args.starts, seed=args.seed)])
     ok_count, entries, wall, cpu = 0, [], time.perf_counter(), time.process_time()
     for i, x0 in enumerate(starts):
-        scenario, handoff, _, trajectory = run(x0, duration=args.duration)
+        scenario, handoff, _, trajectory = run(x0, gains=gains, duration=args.duration)
         modes = modes_of(trajectory, handoff)
         entry = float(trajectory.t[int(np.argmax(modes == 1))]) if modes.any() else None
         ok = balanced(trajectory, dt=scenario.dt) and trajectory.stopped_at is None
