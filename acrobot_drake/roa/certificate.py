@@ -46,6 +46,11 @@ import numpy as np
 TAYLOR_DEGREE = 3
 #: Lyapunov candidates: "dare" (V = x^T S x, S the DARE solution of the design) or
 #: "lyapunov" (P solving (A - B K)^T P + P (A - B K) = -I, continuous closed loop).
+#: Measured here (drake 1.51.1, SCS 3.2.11, default Q, R = 1, dt = 0.01): "dare" solves in 4-8 s,
+#: rho_sos = 34.59, volume 0.0048 (rho_limit binds below 2.41 N*m); "lyapunov" took 409-639 s and
+#: SCS reported "solved inaccurate" (rho_sos = 0.1768; at 5 N*m rho_limit = 0.1252 binds, volume
+#: 0.0176). RegionOfAttraction does not expose the solver status, so the "lyapunov" level is
+#: unverified: use "dare" (the default) unless the level is checked otherwise.
 CANDIDATES: tuple[str, ...] = ("dare", "lyapunov")
 #: Unit 4-ball volume, pi^2 / 2.
 _UNIT_BALL_4 = math.pi**2 / 2.0
