@@ -40,7 +40,7 @@ def test_energy_mass_matrix_and_bias_equal_drakes(model):
     # The law's closed-form E, M and h = C qdot - tau_g against Drake's plant at random states. The potential's
     # constant is 0: both measure height from the shoulder (the URDF's shoulder is at the world origin).
     # Tolerance 1e-9 relative: two double-precision computations of the same quantities (closed form vs. Drake's
-    # multibody algorithms), measured to differ by <= 4e-15 here; a wrong parameter or sign errs at >= 1e-3.
+    # multibody algorithms), measured to differ by <= 4e-15 here.
     plant = make_plant()
     context = plant.CreateDefaultContext()
     for x in _random_states(50, seed=1):
