@@ -110,7 +110,32 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FPS",
         help="frames per simulated second of --animation; it plays in real time (default 20)",
     )
+    parser.add_argument(
+        "--animation-layout",
+        default="row",
+        metavar="LAYOUT",
+        help="--animation's layout: row (the robots side by side, default) or panel (the robots above, q1, q2 "
+        "and u against time below with a cursor)",
+    )
+    parser.add_argument(
+        "--animation-size",
+        default="1280x720",
+        metavar="WxH",
+        help="--animation's size in pixels, even numbers, at least 320x180 (default 1280x720, a 16:9 slide)",
+    )
     return parser
+
+
+def _animation_size(text: str) -> tuple[int, int]:
+    """``WxH`` -> (W, H) pixels; ScenarioError (one line) unless both are even integers >= 320 x 180."""
+    parts = text.lower().split("x")
+    try:
+        width, height = (int(v) for v in parts)
+    except ValueError:
+        raise ScenarioError(f"--animation-size must be WxH in pixels (e.g. 1280x720), got {text!r}") from None
+    if width < 320 or height < 180 or width % 2 or height % 2:
+        raise ScenarioError(f"--animation-size must be even and at least 320x180 pixels, got {text!r}")
+    return width, height
 
 
 def _watch(comparison: Comparison, *, meldis_lcm, meshcat) -> None:
@@ -152,6 +177,12 @@ def main(argv: list[str] | None = None) -> int:
             viz.check_animation_target(args.animation)
             if not (math.isfinite(args.animation_fps) and args.animation_fps > 0):
                 raise ScenarioError(f"--animation-fps must be finite and > 0, got {args.animation_fps!r}")
+            if args.animation_layout not in viz.ANIMATION_LAYOUTS:
+                raise ScenarioError(
+                    f"--animation-layout must be one of {', '.join(viz.ANIMATION_LAYOUTS)}, "
+                    f"got {args.animation_layout!r}"
+                )
+            animation_size = _animation_size(args.animation_size)
             frames = viz.animation_frame_count(scenario.num_steps * scenario.dt, args.animation_fps)
         check_budget(estimate(scenario, frames=frames), force=args.force, prog=prog)
         check_output_folder(args.out, signature=COMPARE_SIGNATURE)
@@ -190,10 +221,18 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     extras = {}
     if html is not None:
-        extras[html] = lambda path: path.write_text(viz.replay_html(comparison.trajectories, dt=scenario.dt))
+        extras[html] = lambda path: path.write_text(
+            viz.replay_html(comparison.trajectories, dt=scenario.dt, torque_limit=scenario.torque_limit)
+        )
     if args.animation is not None:
         extras[args.animation] = lambda path: viz.write_animation(
-            comparison.trajectories, path, fps=args.animation_fps, dt=scenario.dt
+            comparison.trajectories,
+            path,
+            fps=args.animation_fps,
+            dt=scenario.dt,
+            size=animation_size,
+            layout=args.animation_layout,
+            torque_limit=scenario.torque_limit,
         )
     try:
         paths = write_results(comparison, args.out, plots=not args.no_plots, extras=extras)

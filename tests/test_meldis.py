@@ -20,7 +20,6 @@ from pydrake.lcm import DrakeLcm
 from acrobot_drake import viz as visualize
 from acrobot_drake.controllers import make_controller
 from acrobot_drake.loop import simulate
-from acrobot_drake.results.plots import controller_colour
 
 # Real processes, a browser or the whole benchmark: minutes on a busy machine.
 pytestmark = pytest.mark.slow
@@ -75,18 +74,31 @@ def test_side_by_side_replay_publishes_every_link_of_every_controller(paper_runs
     for i, name in enumerate(names):
         for link in LINKS:
             assert f"viewer_plant::{name}::acrobot::{link}" in links, (name, link, sorted(links))
-        # Both links in the controller's colour (float32 on the wire: 1e-6).
-        for link in ("link1", "link2"):
-            colour = links[f"viewer_plant::{name}::acrobot::{link}"].geom[0].color
-            np.testing.assert_allclose(colour[:3], controller_colour(name, i), atol=1e-6, err_msg=f"{name} {link}")
-    # The name plates: one textured mesh per controller, on the world body.
-    plates = sorted(g.string_data.rsplit("/", 1)[-1] for g in links["world"].geom)
+        # Link 1 and link 2 in the controller's two shades (float32 on the wire: 1e-6).
+        for link, shade in zip(("link1", "link2"), visualize.link_shades(name, i), strict=True):
+            cylinders = [g for g in links[f"viewer_plant::{name}::acrobot::{link}"].geom if g.type == g.CYLINDER]
+            assert len(cylinders) == 1, (name, link)
+            np.testing.assert_allclose(cylinders[0].color[:3], shade, atol=1e-6, err_msg=f"{name} {link}")
+        # The shoulder and elbow markers ride on link 1.
+        spheres = [g for g in links[f"viewer_plant::{name}::acrobot::link1"].geom if g.type == g.SPHERE]
+        assert len(spheres) == 2, name
+        # The trail: its beads, fading (alpha decreasing from the newest).
+        beads = [links[f"viewer_plant::{name}::trail::bead{j}"] for j in range(visualize.replay.TRAIL_BEADS)]
+        alphas = [bead.geom[0].color[3] for bead in beads]
+        assert all(b < a for a, b in zip(alphas, alphas[1:], strict=False)), alphas
+    # The name plates: one textured mesh per controller, on the world body (with the stands and the floor).
+    plates = sorted(
+        g.string_data.rsplit("/", 1)[-1] for g in links["world"].geom if g.string_data.endswith("_plate.obj")
+    )
     assert plates == sorted(f"{name}_plate.obj" for name in names)
 
     # 5 s at 1/64 s: a draw at t = 0 and every 15.625 ms up to 5 s -> 321.
     assert len(draws) == 321, len(draws)
+    beads = range(visualize.replay.TRAIL_BEADS)
     for draw in draws:
-        assert set(draw.link_name) == {f"viewer_plant::{n}::acrobot::{link}" for n in names for link in LINKS}
+        assert set(draw.link_name) == {f"viewer_plant::{n}::acrobot::{link}" for n in names for link in LINKS} | {
+            f"viewer_plant::{n}::trail::bead{j}" for n in names for j in beads
+        }
     # The poses are the logs at simulated time: link1 is pitched by q1 and link2
     # by q1 + q2 about y, at the base's offset along y. The logs are linearly
     # interpolated between the 10 ms samples (first-order hold); the wire holds

@@ -101,7 +101,12 @@ def write_results_into(comparison, folder: Path, *, plots: bool = True) -> list[
     (folder / "metrics.json").write_text(json.dumps(comparison.metrics, indent=2, allow_nan=False) + "\n")
     (folder / "scenario.yaml").write_text(dump_scenario(comparison.scenario))
     if plots:
-        write_figures(comparison.trajectories, folder, subtitle=figure_subtitle(comparison))
+        write_figures(
+            comparison.trajectories,
+            folder,
+            subtitle=figure_subtitle(comparison),
+            torque_limit=comparison.scenario.torque_limit,
+        )
     return result_files(comparison.scenario, plots=plots)
 
 

@@ -1,10 +1,18 @@
 # Meldis's initial camera for the side-by-side replay (compare --meldis):
-#   python -m pydrake.visualization.meldis -p 7000 --meshcat-params acrobot_drake/meldis_camera.yaml
-# MeshcatParams (Drake): the default camera's position, in Meshcat's y-up frame
-# [x, z, -y] of Drake's world; it looks at the origin, the middle of the row of
-# shoulders. This is world (4.5, -5.5, 2.5) m: across the swing plane (x-z) and
-# turned toward +x, so the acrobots (along y) stand apart on screen.
+#   python -m pydrake.visualization.meldis -p 7000 --meshcat-params acrobot_drake/viz/meldis_camera.yaml
+# Written by acrobot_drake.viz.camera.meldis_params_yaml() (a test checks it is current):
+# the camera at world (5.391, -6.425, 1.007) m looks at the origin, the middle of the row of
+# pivots, and keeps everything 3 acrobots can reach (upright, hanging or fallen),
+# their stands and name plates in view. MeshcatParams (Drake) take the camera's
+# position in Meshcat's y-up frame [x, z, -y]. The floor grid moves down to the floor,
+# the world triad (among the pivots) is hidden.
 initial_properties:
   - path: /Cameras/default/rotated/<object>
     property: position
-    value: [4.5, 2.5, 5.5]
+    value: [5.391, 1.007, 6.425]
+  - path: /Grid
+    property: position
+    value: [0.0, 0.0, -3.298]
+  - path: /Axes
+    property: visible
+    value: false
