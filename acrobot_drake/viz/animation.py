@@ -145,7 +145,9 @@ def write_animation(
         trace_axes = [fig.add_subplot(grid[1, c]) for c in range(3)]
     else:
         ax, trace_axes = fig.add_subplot(1, 1, 1), []
-    ax.set_xlabel(f"x (m), pivots {spacing:g} m apart", fontsize=11)
+    ax.set_xlabel(
+        f"x (m): side view of the swing planes, pivots {spacing:g} m apart; replayed from the logs", fontsize=11
+    )
     ax.set_ylabel("z (m)", fontsize=11)
     ax.grid(True, alpha=0.25)
     ax.axhspan(floor - 10.0, floor, color="0.85", zorder=0)
@@ -177,15 +179,17 @@ def write_animation(
         )
         artists[name] = (link1, link2, joints, beads)
         handles.append((Line2D([], [], color=dark, linewidth=6), Line2D([], [], color=light, linewidth=6)))
-    ax.legend(
+    # In the band above the axes, right of the time readout: never over an acrobot.
+    fig.legend(
         handles=handles,
         labels=[f"{name} (link 1, link 2)" for name in names],
         handler_map={tuple: HandlerTuple(ndivide=None, pad=0.0)},
         loc="upper right",
+        bbox_to_anchor=(0.985, 0.995),
+        ncol=min(len(names), 4),
         fontsize=11,
-        framealpha=0.9,
+        frameon=False,
     )
-    fig.suptitle("Each controller's acrobot, replayed from its log (side view, x-z plane)", fontsize=13)
     clock = fig.text(0.012, 0.975, "", ha="left", va="top", fontsize=20, family="monospace", fontweight="bold")
     cursors = []
     if trace_axes:
