@@ -76,15 +76,16 @@ def test_animation_has_the_stated_size_one_frame_per_step_of_1_over_fps_and_both
     assert size == (1280, 720) == visualize.ANIMATION_SIZE_PX  # the stated default: a 720p slide
     assert len(frames) == 6
     assert durations == {100}, durations  # ms per frame: plays in real time
-    # Every controller's acrobot is drawn in both shades in the last frame. The
-    # GIF palette may shift colours by a few levels: 12 of 255 per channel.
-    # Each link is a 6-7 pixel wide line about 100 pixels long: 200 pixels is a
-    # fraction of one (the legend's swatches alone are about 400 pixels).
-    last = np.asarray(frames[-1]).astype(int)
+    # Every controller's acrobot is drawn in both shades in the last frame,
+    # below the legend's band (the top 8 % of the frame, 58 rows). The GIF
+    # palette may shift colours by a few levels: 12 of 255 per channel. Link 1
+    # (1 m) is a 7-pixel line about 50 (panel) to 90 (row) pixels long, about
+    # 330 to 620 pixels of its shade: 200 is a fraction of it, and zero if a link is missing.
+    last = np.asarray(frames[-1]).astype(int)[60:]
     for i, name in enumerate(SHOWN):
         for shade in visualize.link_shades(name, i):
             close = (np.abs(last - 255 * np.array(shade)).max(axis=2) < 12).sum()
-            assert close > 600, f"{name}: {close} pixels of its shade {shade}"
+            assert close > 200, f"{name}: {close} pixels of its shade {shade}"
     # The default run's frame count: 5 s at 20 fps -> 101, not 100 (t = 5 s included).
     assert visualize.animation_frame_count(5.0, 20.0) == 101
 
