@@ -20,6 +20,7 @@ from pydrake.lcm import DrakeLcm
 from acrobot_drake import viz as visualize
 from acrobot_drake.controllers import make_controller
 from acrobot_drake.loop import simulate
+from acrobot_drake.viz.replay import TRAIL_BEADS
 
 # Real processes, a browser or the whole benchmark: minutes on a busy machine.
 pytestmark = pytest.mark.slow
@@ -83,7 +84,7 @@ def test_side_by_side_replay_publishes_every_link_of_every_controller(paper_runs
         spheres = [g for g in links[f"viewer_plant::{name}::acrobot::link1"].geom if g.type == g.SPHERE]
         assert len(spheres) == 2, name
         # The trail: its beads, fading (alpha decreasing from the newest).
-        beads = [links[f"viewer_plant::{name}::trail::bead{j}"] for j in range(visualize.replay.TRAIL_BEADS)]
+        beads = [links[f"viewer_plant::{name}::trail::bead{j}"] for j in range(TRAIL_BEADS)]
         alphas = [bead.geom[0].color[3] for bead in beads]
         assert all(b < a for a, b in zip(alphas, alphas[1:], strict=False)), alphas
     # The name plates: one textured mesh per controller, on the world body (with the stands and the floor).
@@ -94,7 +95,7 @@ def test_side_by_side_replay_publishes_every_link_of_every_controller(paper_runs
 
     # 5 s at 1/64 s: a draw at t = 0 and every 15.625 ms up to 5 s -> 321.
     assert len(draws) == 321, len(draws)
-    beads = range(visualize.replay.TRAIL_BEADS)
+    beads = range(TRAIL_BEADS)
     for draw in draws:
         assert set(draw.link_name) == {f"viewer_plant::{n}::acrobot::{link}" for n in names for link in LINKS} | {
             f"viewer_plant::{n}::trail::bead{j}" for n in names for j in beads

@@ -21,6 +21,8 @@ from acrobot_drake import viz as visualize
 from acrobot_drake.compare import main, run_comparison, write_results
 from acrobot_drake.results.plots import controller_colour
 from acrobot_drake.state import to_public
+from acrobot_drake.viz import camera as viz_camera
+from acrobot_drake.viz import replay as viz_replay
 
 SHOWN = ("lqr", "mpc", "mpc_paper")
 # Real processes, a browser, GIFs or long simulations: minutes on a busy machine.
@@ -478,9 +480,9 @@ def test_links_take_two_shades_of_the_controllers_colour_and_the_joints_are_mark
         colours = {}
         for link in ("link1", "link2"):
             body = scene.plant.GetBodyByName(link, scene.instances[name])
-            for gid in scene.plant.GetVisualGeometriesForBody(body):
-                props = inspector.GetProperties(gid, Role.kIllustration)
-                rgba = props.GetProperty("phong", "diffuse")
+            frame_id = scene.plant.GetBodyFrameIdOrThrow(body.index())
+            for gid in inspector.GetGeometries(frame_id, Role.kIllustration):  # what the viewers draw
+                rgba = inspector.GetIllustrationProperties(gid).GetProperty("phong", "diffuse")
                 colours.setdefault((link, type(inspector.GetShape(gid)).__name__), []).append(
                     np.array([rgba.r(), rgba.g(), rgba.b()])
                 )
@@ -512,7 +514,7 @@ def test_the_camera_keeps_every_acrobot_in_view_over_the_whole_replay(case, requ
         trajectories = run_comparison(scenario=_push_lqr()).trajectories
     else:
         trajectories = request.getfixturevalue("short_runs" if case == "upright" else "hanging_runs").trajectories
-    aspect = visualize.replay.PAGE_ASPECT
+    aspect = viz_replay.PAGE_ASPECT
     replay = _replay(trajectories, tmp_path, aspect=aspect)
     position, target = replay.camera
     forward, right, up = _camera_basis(position, target)
@@ -539,7 +541,7 @@ def test_the_shipped_meldis_camera_file_is_the_one_the_scene_gives():
     from pydrake.geometry import MeshcatParams
 
     text = visualize.meldis_camera_file().read_text()
-    assert text == visualize.camera.meldis_params_yaml(), "regenerate: python -m acrobot_drake.viz.camera"
+    assert text == viz_camera.meldis_params_yaml(), "regenerate: python -m acrobot_drake.viz.camera"
     params = yaml_load_typed(schema=MeshcatParams, data=text)
     props = {p.path: p.value for p in params.initial_properties}
     # The floor grid sits on the replay's floor (a hair above the slab, 1e-3 m rounding).
@@ -548,7 +550,7 @@ def test_the_shipped_meldis_camera_file_is_the_one_the_scene_gives():
     x, z, minus_y = props["/Cameras/default/rotated/<object>"]
     position = np.array([x, -minus_y, z])
     forward, right, up = _camera_basis(position, np.zeros(3))
-    lo, hi = visualize.camera.reach_box(3)
+    lo, hi = viz_camera.reach_box(3)
     tan_v = np.tan(np.radians(75.0) / 2)
     for corner in np.array(np.meshgrid(*zip(lo, hi, strict=True))).reshape(3, -1).T:
         c = corner - position

@@ -3,7 +3,6 @@ page) in :mod:`acrobot_drake.viz.replay`, the page's controls and traces in
 :mod:`acrobot_drake.viz.page`, the cameras in :mod:`acrobot_drake.viz.camera`,
 the side-view animation in :mod:`acrobot_drake.viz.animation`."""
 
-from acrobot_drake.viz import camera, page
 from acrobot_drake.viz.animation import (
     ANIMATION_LAYOUTS,
     ANIMATION_SIZE_PX,
@@ -42,7 +41,6 @@ __all__ = [
     "aligned_states",
     "build_replay",
     "build_replay_scene",
-    "camera",
     "check_animation_target",
     "floor_z",
     "instance_name",
@@ -50,7 +48,6 @@ __all__ = [
     "link_shades",
     "meldis_camera_file",
     "offset_y",
-    "page",
     "play",
     "replay_html",
     "replay_states",

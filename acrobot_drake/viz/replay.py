@@ -101,8 +101,11 @@ PUBLISH_PERIOD_S: float = 1.0 / 64.0
 LINK_NAMES: tuple[str, ...] = ("base", "link1", "link2")
 #: Gap between the hanging acrobot's lowest point (its tip) and the floor, m.
 FLOOR_CLEARANCE_M: float = 0.3
-#: Radius of the shoulder and elbow markers, m (twice the links' radius of 0.03 m).
-JOINT_MARKER_RADIUS_M: float = 0.06
+#: Radius the viewers draw the links with, m: thicker than the URDF's 0.03 m, so
+#: that a link is several pixels wide in a view of the whole row (lengths stay the URDF's).
+LINK_RADIUS_M: float = 0.045
+#: Radius of the shoulder and elbow markers, m.
+JOINT_MARKER_RADIUS_M: float = 0.07
 #: Number of trail beads per tip, and the time between neighbouring beads, s (a 0.6 s trail).
 TRAIL_BEADS: int = 12
 TRAIL_STEP_S: float = 0.05
@@ -336,12 +339,21 @@ def build_replay_scene(
             for geometry_id in plant.GetVisualGeometriesForBody(plant.GetBodyByName(link, instance)):
                 if not isinstance(inspector.GetShape(geometry_id), Cylinder):
                     continue  # the joint markers keep their colour
-                props = IllustrationProperties(inspector.GetIllustrationProperties(geometry_id))
-                props.UpdateProperty("phong", "diffuse", shade)
-                # Remove, then assign anew: a kReplace would warn about visualisers
-                # that cannot exist yet.
+                # The viewers draw the link thicker than the URDF's cylinder, along
+                # the same axis and of the same length, in its shade; the URDF's
+                # cylinder stays (the lengths are read from it) but is not drawn.
+                cylinder = inspector.GetShape(geometry_id)
+                drawn = GeometryInstance(
+                    inspector.GetPoseInFrame(geometry_id),
+                    Cylinder(max(LINK_RADIUS_M, cylinder.radius()), cylinder.length()),
+                    f"{name}_{link}_drawn",
+                )
+                props = IllustrationProperties()
+                props.AddProperty("phong", "diffuse", shade)
+                drawn.set_illustration_properties(props)
                 scene_graph.RemoveRole(plant.get_source_id(), geometry_id, Role.kIllustration)
-                scene_graph.AssignRole(plant.get_source_id(), geometry_id, props)
+                frame_id = plant.GetBodyFrameIdOrThrow(plant.GetBodyByName(link, instance).index())
+                scene_graph.RegisterGeometry(plant.get_source_id(), frame_id, drawn)
         body, _, p_tip = link_segments(plant, scene_graph, instances[name])[-1]
         tips[name] = (body, p_tip)
     return ReplayScene(
