@@ -138,17 +138,20 @@ def write_animation(
     label_z = max(float(every[:, 1].max()), 0.0) + LABEL_CLEARANCE_M
     margin = 0.35
 
+    # Text sizes are stated for 720 rows and scale with the height, so that a
+    # smaller animation keeps the same layout.
+    scale = height_px / 720.0
     fig = plt.figure(figsize=(width_px / ANIMATION_DPI, height_px / ANIMATION_DPI), dpi=ANIMATION_DPI)
     if layout == "panel":
-        grid = fig.add_gridspec(2, 3, height_ratios=(2.2, 1.0), hspace=0.32, wspace=0.28)
+        grid = fig.add_gridspec(2, 3, height_ratios=(2.2, 1.0), hspace=0.42, wspace=0.28)
         ax = fig.add_subplot(grid[0, :])
         trace_axes = [fig.add_subplot(grid[1, c]) for c in range(3)]
     else:
         ax, trace_axes = fig.add_subplot(1, 1, 1), []
     ax.set_xlabel(
-        f"x (m): side view of the swing planes, pivots {spacing:g} m apart; replayed from the logs", fontsize=11
+        f"x (m): side view of the swing planes, pivots {spacing:g} m apart; replayed from the logs", fontsize=11 * scale
     )
-    ax.set_ylabel("z (m)", fontsize=11)
+    ax.set_ylabel("z (m)", fontsize=11 * scale)
     ax.grid(True, alpha=0.25)
     ax.axhspan(floor - 10.0, floor, color="0.85", zorder=0)
     ax.axhline(floor, color="0.45", linewidth=1.2, zorder=1)
@@ -161,7 +164,17 @@ def write_animation(
         post = {"color": STAND_RGB, "linewidth": 5, "zorder": 2, "solid_capstyle": "butt"}
         ax.plot([pivot + 0.08, pivot + 0.08], [floor, 0.0], **post)
         ax.plot([pivot - 0.25, pivot + 0.4], [floor + 0.02, floor + 0.02], color=STAND_RGB, linewidth=6, zorder=2)
-        ax.text(pivot, label_z, name, ha="center", va="bottom", color=colour, fontsize=17, fontweight="bold", zorder=6)
+        ax.text(
+            pivot,
+            label_z,
+            name,
+            ha="center",
+            va="bottom",
+            color=colour,
+            fontsize=17 * scale,
+            fontweight="bold",
+            zorder=6,
+        )
         sizes = np.linspace(60, 8, TRAIL_BEADS)
         alphas = np.linspace(TRAIL_ALPHA[0], TRAIL_ALPHA[1], TRAIL_BEADS)
         beads = ax.scatter(
@@ -187,10 +200,10 @@ def write_animation(
         loc="upper right",
         bbox_to_anchor=(0.985, 0.995),
         ncol=min(len(names), 4),
-        fontsize=11,
+        fontsize=11 * scale,
         frameon=False,
     )
-    clock = fig.text(0.012, 0.975, "", ha="left", va="top", fontsize=20, family="monospace", fontweight="bold")
+    clock = fig.text(0.012, 0.975, "", ha="left", va="top", fontsize=20 * scale, family="monospace", fontweight="bold")
     cursors = []
     if trace_axes:
         specs = (("q1 (rad)", 0), ("q2 (rad)", 2), ("u (N·m)", None))
@@ -209,15 +222,15 @@ def write_animation(
                 for v in (-torque_limit, torque_limit):
                     tax.axhline(v, color="#666666", linestyle="--", linewidth=0.9)
             tax.set_xlim(0.0, float(times[-1]))
-            tax.set_title(label, fontsize=11)
-            tax.set_xlabel("t (s)", fontsize=9)
+            tax.set_title(label, fontsize=11 * scale)
+            tax.set_xlabel("t (s)", fontsize=9 * scale)
             tax.tick_params(labelsize=8)
             tax.grid(True, alpha=0.3)
             cursors.append(tax.axvline(0.0, color="#d00000", linewidth=1.5))
     fig.subplots_adjust(left=0.06, right=0.98, bottom=0.08 if trace_axes else 0.09, top=0.92)
     # Equal scales in x and z: grow the shorter range (about its centre) to the axes' shape.
     x_lo, x_hi = every[:, 0].min() - margin - 0.3, every[:, 0].max() + margin + 0.3
-    z_lo, z_hi = floor - 0.15, label_z + 0.45
+    z_lo, z_hi = floor - 0.15, label_z + 0.8  # the names' height above label_z
     box = ax.get_position()
     shape = (box.width * width_px) / (box.height * height_px)
     if (x_hi - x_lo) / (z_hi - z_lo) < shape:
