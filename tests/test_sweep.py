@@ -90,6 +90,7 @@ def test_rows_equal_separate_simulate_runs():
         torque_limits=[3.0],
         grids=[],
         robustness=[RobustnessAxis(field="computation_delay", values=[0], x0=states)],
+        stop_inside_proven_sets=False,  # stopping inside them: test_stopping_inside_proven_sets_changes_no_label
     )
     import tempfile
 
@@ -126,6 +127,28 @@ def test_rows_equal_separate_simulate_runs():
         assert row["max_abs_u"] == metrics["max_abs_u"]
         assert row["fallbacks"] == metrics["fallbacks"]
     assert labels == {"balanced", "fell"}  # the spec reaches both labels, so the check can fail
+
+
+def test_stopping_inside_proven_sets_changes_no_label(tmp_path):
+    # The same grid with and without the balanced stop inside each kind's
+    # proven set (the SOS certificate for lqr, and for mpc by its argument):
+    # every label equal, and the stop saves time (measured: most balanced runs
+    # stop in their first steps, the band's cells start inside the set).
+    spec = SweepSpec(
+        name="proven",
+        base="torque-limited",
+        duration=3.0,
+        controllers=["lqr", "mpc"],
+        grids=[GridSlice(min=[-0.15, -0.06], max=[0.15, 0.06], num=[5, 3])],
+    )
+    with_stop = run_sweep(spec, tmp_path / "a", workers=0, log=None).table.to_pylist()
+    without = dataclasses.replace(spec, stop_inside_proven_sets=False)
+    plain = run_sweep(without, tmp_path / "b", workers=0, log=None).table.to_pylist()
+    assert [r["outcome"] for r in with_stop] == [r["outcome"] for r in plain]
+    stopped = [r for r in with_stop if r["stop_reason"] == "inside the proven invariant set"]
+    assert stopped and {r["outcome"] for r in stopped} == {"balanced"}
+    assert {r["outcome"] for r in plain} == {"balanced", "fell"}  # both labels occur, so the check can fail
+    assert sum(r["steps"] for r in with_stop) < 0.8 * sum(r["steps"] for r in plain)
 
 
 def test_bisection_follows_its_rule(reference):

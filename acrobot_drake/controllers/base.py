@@ -125,6 +125,12 @@ class ControllerKind:
             :data:`acrobot_drake.budget.MAX_MEMORY_BYTES` before it is built),
             or None for a kind that builds nothing large.
 
+        invariant_set: ``invariant_set(config, *, design, scenario) -> (P, rho)
+            | None``: a set {x^T P x <= rho} proven invariant for an instance
+            at the scenario's torque limit, from which it balances (a sweep
+            stops a run once inside it), or None (the default) where none is
+            proven.
+
     A config module must not use ``from __future__ import annotations``:
     Drake's typed YAML loader reads the config's annotations at run time.
     """
@@ -138,3 +144,4 @@ class ControllerKind:
     color: str
     linestyle: str = "-"
     memory_bytes: Callable[..., float] | None = None
+    invariant_set: Callable[..., tuple | None] | None = None

@@ -43,6 +43,16 @@ def _describe(config: LqrConfig, *, design: Design, scenario) -> str:
     return f"u = -K x, K = {gain}, closed-loop spectral radius {design.spectral_radius(design.K):.4f}."
 
 
+def certified_set(config, *, design: Design, scenario) -> tuple:
+    """(P, rho) of the SOS certificate of the clipped LQR at the scenario's limit
+    (:func:`acrobot_drake.roa.certify`, V = x^T S x): inside it the clipped LQR
+    never saturates and V decreases, so the set is invariant and the run balances."""
+    from acrobot_drake.roa import certify
+
+    certificate = certify(scenario, candidate="dare")
+    return np.asarray(certificate.P, dtype=float), float(certificate.rho)
+
+
 KIND = ControllerKind(
     name="lqr",
     config=LqrConfig,
@@ -52,4 +62,5 @@ KIND = ControllerKind(
     describe=_describe,
     color="tab:blue",
     linestyle="-",
+    invariant_set=certified_set,
 )

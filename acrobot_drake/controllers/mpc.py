@@ -159,6 +159,24 @@ def _memory_bytes(config: MpcConfig, *, scenario) -> float:
     return 8.0 * (N * N + 4 * N) if config.formulation == "active_set" else 8.0 * 100 * N
 
 
+def _invariant_set(config: MpcConfig, *, design: Design, scenario):
+    """The clipped LQR's certified set, when the MPC's terminal cost is the DARE's S.
+
+    The certificate's V is x^T S x and its level keeps |K x| <= limit. From any
+    x in the set the LQR plan on the MPC's linear model keeps x^T S x
+    non-increasing (S - (A - B K)^T S (A - B K) = Q + K^T R K >= 0), so no input
+    of that plan reaches the limit: it is feasible, and with the DARE terminal
+    cost it is the unconstrained optimum, so it is the MPC's plan and the MPC
+    applies u = -K x, the clipped LQR's torque. Inside the set the two closed
+    loops are one, and the set is invariant for the MPC as for the clipped LQR.
+    """
+    if config.terminal_cost != "dare":
+        return None
+    from acrobot_drake.controllers.lqr import certified_set
+
+    return certified_set(config, design=design, scenario=scenario)
+
+
 KIND = ControllerKind(
     name="mpc",
     config=MpcConfig,
@@ -170,4 +188,5 @@ KIND = ControllerKind(
     color="tab:orange",
     linestyle="--",
     memory_bytes=_memory_bytes,
+    invariant_set=_invariant_set,
 )

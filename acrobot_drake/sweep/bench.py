@@ -24,7 +24,7 @@ import time
 import numpy as np
 
 from acrobot_drake.sweep.adapter import run_one
-from acrobot_drake.sweep.engine import item_scenario
+from acrobot_drake.sweep.engine import item_scenario, proven_sets
 from acrobot_drake.sweep.spec import SweepSpec, validate_spec, work_items
 
 #: (file suffix, function name) -> what it is, for the profile's split.
@@ -81,9 +81,14 @@ def main(argv=None) -> int:
     sample = items[:: args.stride]
     times: dict[tuple[str, str], list[tuple[float, float]]] = {}
     firsts: dict[tuple[str, str], dict] = {}
-    run_one(item_scenario(base, spec.duration, items[0], items[0]["x0"], lost_angle=spec.lost_angle))  # warm the cache
+    sets = proven_sets(spec, base) if spec.stop_inside_proven_sets else {}
+
+    def scenario_of(item):
+        return item_scenario(base, spec.duration, item, item["x0"], lost_angle=spec.lost_angle, proven_sets=sets)
+
+    run_one(scenario_of(items[0]))  # warm the per-process cache
     for item in sample:
-        sc = item_scenario(base, spec.duration, item, item["x0"], lost_angle=spec.lost_angle)
+        sc = scenario_of(item)
         row = run_one(sc)
         key = (item["controller"], row["outcome"])
         times.setdefault(key, []).append((row["run_wall_s"], row["run_cpu_s"]))

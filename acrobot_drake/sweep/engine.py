@@ -33,7 +33,10 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from pydrake.common.yaml import yaml_load_typed
 
-from acrobot_drake.scenario import Scenario, dump_scenario
+from acrobot_drake.controllers import resolve
+from acrobot_drake.design import design_for
+from acrobot_drake.loop.disturbances import DisturbanceConfig
+from acrobot_drake.scenario import Scenario, dump_scenario, validate
 from acrobot_drake.state import PUBLIC_STATE_NAMES
 from acrobot_drake.sweep.adapter import run_one
 from acrobot_drake.sweep.spec import (
@@ -119,9 +122,22 @@ def _row(item: dict, step: int, x0, radius: float, outcome: dict) -> dict:
 
 
 def item_scenario(
-    base: Scenario, duration: float, item: dict, x0, *, estimate_from_x0: bool = True, lost_angle: float | None = None
+    base: Scenario,
+    duration: float,
+    item: dict,
+    x0,
+    *,
+    estimate_from_x0: bool = True,
+    lost_angle: float | None = None,
+    proven_sets: dict | None = None,
 ) -> Scenario:
-    """The scenario of one run of an item, from x0 (4,)."""
+    """The scenario of one run of an item, from x0 (4,).
+
+    Args:
+        proven_sets: ``"controller|limit"`` -> (P, rho), the set proven
+            invariant for that controller at that limit (:func:`proven_sets`);
+            a run stops as balanced once inside it, where it applies.
+    """
     sc = run_scenario(
         base,
         duration=duration,
@@ -133,7 +149,47 @@ def item_scenario(
     )
     if item["axis_field"]:
         sc = apply_field(sc, item["axis_field"], item["axis_value"])
+    found = (proven_sets or {}).get(_set_key(item["controller"], item["torque_limit"]))
+    if found is not None and lost_angle is not None and _nominal_loop(sc):
+        P, rho = found
+        sc = dataclasses.replace(sc, early_stop=dataclasses.replace(sc.early_stop, balanced_P=P, balanced_rho=rho))
     return sc
+
+
+def _set_key(controller: str, torque_limit: float) -> str:
+    return f"{controller}|{float(torque_limit)!r}"
+
+
+def _nominal_loop(sc: Scenario) -> bool:
+    """Whether a run's loop is the one the sets are proven for: the true state
+    fed back, no computation delay, no disturbance, the nominal plant."""
+    return (
+        not sc.estimator.enabled
+        and not sc.computation_delay
+        and sc.model_error.is_nominal
+        and sc.disturbances == DisturbanceConfig()
+    )
+
+
+def proven_sets(spec: SweepSpec, base: Scenario) -> dict:
+    """``"controller|limit"`` -> (P as nested lists, rho): each controller kind's
+    proven invariant set at each limit of the spec (its ``invariant_set``, e.g.
+    the SOS certificate for lqr and mpc; computed here once, in the main
+    process), for the kinds that have one."""
+    sets = {}
+    for controller in spec.controllers:
+        for limit in spec.torque_limits:
+            sc = validate(
+                run_scenario(base, duration=spec.duration, controller=controller, torque_limit=limit, x0=base.x0)
+            )
+            kind, config = resolve(controller, sc.controller_configs)
+            if kind.invariant_set is None or not math.isfinite(limit):
+                continue
+            found = kind.invariant_set(config, design=design_for(sc), scenario=sc)
+            if found is not None:
+                P, rho = found
+                sets[_set_key(controller, limit)] = (np.asarray(P, dtype=float).tolist(), float(rho))
+    return sets
 
 
 def _quiet_in_worker() -> None:
@@ -169,6 +225,7 @@ def run_chunk(chunk: dict) -> list[dict]:
                     item["x0"],
                     estimate_from_x0=chunk["estimate_from_x0"],
                     lost_angle=chunk["lost_angle"],
+                    proven_sets=chunk["proven_sets"],
                 )
             )
             rows.append(_row(item, 0, item["x0"], item["radius"], outcome))
@@ -186,6 +243,7 @@ def run_chunk(chunk: dict) -> list[dict]:
                     x0,
                     estimate_from_x0=chunk["estimate_from_x0"],
                     lost_angle=chunk["lost_angle"],
+                    proven_sets=chunk["proven_sets"],
                 )
             )
             rows.append(_row(item, step, x0, radius, outcome))
@@ -403,6 +461,7 @@ def run_sweep(
         "duration": float(spec.duration),
         "estimate_from_x0": bool(spec.estimate_from_x0),
         "lost_angle": float(spec.lost_angle),
+        "proven_sets": proven_sets(spec, base) if spec.stop_inside_proven_sets else {},
     }
 
     done_runs = [0]

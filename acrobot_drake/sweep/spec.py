@@ -229,6 +229,9 @@ class SweepSpec:
             set proven invariant for its controller and limit, where the
             controller's kind has one (``early_stop`` of the scenario; a test
             shows it changes no label).
+        stop_inside_proven_sets: use those sets (for runs whose loop is the
+            one they are proven for: the true state fed back, no delay, no
+            disturbance, the nominal plant); false runs until lost or the end.
     """
 
     name: str = "roa-3nm"
@@ -243,6 +246,7 @@ class SweepSpec:
     robustness: list[RobustnessAxis] = dataclasses.field(default_factory=list)
     estimate_from_x0: bool = True
     lost_angle: float = 1.0
+    stop_inside_proven_sets: bool = True
 
 
 def load_spec(path: str | Path | None) -> SweepSpec:
@@ -385,6 +389,8 @@ def validate_spec(spec: SweepSpec) -> Scenario:
     _number(spec.duration, "duration (s)", positive=True)
     if isinstance(spec.lost_angle, bool) or not isinstance(spec.lost_angle, (int, float)) or not spec.lost_angle > 0:
         raise SpecError(f"lost_angle (rad) must be > 0 (.inf for never), got {spec.lost_angle!r}")
+    if not isinstance(spec.stop_inside_proven_sets, bool):
+        raise SpecError(f"stop_inside_proven_sets must be true or false, got {spec.stop_inside_proven_sets!r}")
     if not isinstance(spec.estimate_from_x0, bool):
         raise SpecError(f"estimate_from_x0 must be true or false, got {spec.estimate_from_x0!r}")
     if not spec.controllers:
