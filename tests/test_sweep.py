@@ -77,6 +77,7 @@ def reference(tmp_path_factory):
     return result.table
 
 
+@pytest.mark.slow
 def test_rows_equal_separate_simulate_runs():
     """Each row's label, final state and cost equal a separate simulate() of the same scenario
     (built here from the row's inputs, the way compare builds it), for lqr and mpc."""
@@ -129,6 +130,7 @@ def test_rows_equal_separate_simulate_runs():
     assert labels == {"balanced", "fell"}  # the spec reaches both labels, so the check can fail
 
 
+@pytest.mark.slow
 def test_stopping_inside_proven_sets_changes_no_label(tmp_path):
     # The same grid with and without the balanced stop inside each kind's
     # proven set (the SOS certificate for lqr, and for mpc by its argument):
@@ -151,6 +153,7 @@ def test_stopping_inside_proven_sets_changes_no_label(tmp_path):
     assert sum(r["steps"] for r in with_stop) < 0.8 * sum(r["steps"] for r in plain)
 
 
+@pytest.mark.slow
 def test_bisection_follows_its_rule(reference):
     """A bisection ray's radii are (lo + hi) / 2 with lo raised on success, hi lowered on failure."""
     rows = [r for r in reference.to_pylist() if r["section"] == "ray"]
@@ -163,6 +166,7 @@ def test_bisection_follows_its_rule(reference):
         lo, hi = (r["radius"], hi) if r["balanced"] else (lo, r["radius"])
 
 
+@pytest.mark.slow
 def test_identical_for_workers_and_chunk_sizes(reference, tmp_path):
     """1 and 2 Dask worker processes, chunks of 2 and 5 runs: the same table as in-process."""
     one = run_sweep(tiny_spec(), tmp_path / "one", workers=1, chunk_runs=2, log=None)
@@ -192,6 +196,7 @@ def _stop(process: subprocess.Popen) -> None:
             process.wait(timeout=10)
 
 
+@pytest.mark.slow
 def test_real_dask_scheduler_and_two_workers(reference, tmp_path):
     """`dask scheduler` and two `dask worker` processes on 127.0.0.1 give the local table."""
     from distributed import Client
@@ -224,6 +229,7 @@ def test_real_dask_scheduler_and_two_workers(reference, tmp_path):
             _stop(process)
 
 
+@pytest.mark.slow
 def test_stopped_sweep_resumes_to_the_same_table(reference, tmp_path):
     """Stopped after one chunk, then resumed with another chunk size: the same table."""
     out = tmp_path / "stopped"
@@ -235,6 +241,7 @@ def test_stopped_sweep_resumes_to_the_same_table(reference, tmp_path):
     assert_same_table(second.table, reference)
 
 
+@pytest.mark.slow
 def test_killed_sweep_resumes_to_the_same_table(reference, tmp_path):
     """The CLI killed (SIGKILL) after its first chunk file appears, then `--resume`: the same table."""
     out = tmp_path / "killed"
@@ -278,6 +285,7 @@ def test_bad_spec_exits_2_with_one_line_and_writes_nothing(args, names, tmp_path
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_bad_spec_from_the_command_line_process(tmp_path):
     """The installed entry point itself: exit status 2 and one line."""
     out = tmp_path / "out"

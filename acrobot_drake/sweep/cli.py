@@ -9,6 +9,7 @@ nothing written); 1 if a run fails (the chunks finished so far are kept:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -150,6 +151,25 @@ def parse_args(argv):
     return parser.parse_args(argv)
 
 
+def _lqr_certificate(spec, summary: dict):
+    """((P, rho), facts) of the clipped LQR's SOS certificate at the spec's first
+    limit: drawn on every slice, its volume set against the sampled ROA volume of
+    lqr at that limit where the spec samples 4-D states."""
+    from acrobot_drake.roa import certify
+    from acrobot_drake.scenario import load_scenario, validate
+
+    limit = float(spec.torque_limits[0])
+    scenario = validate(dataclasses.replace(load_scenario(spec.base), torque_limit=limit, controllers=["lqr"]))
+    cert = certify(scenario, candidate="dare")
+    facts = {"torque_limit": limit, "rho": cert.rho, "rho_sos": cert.rho_sos, "volume": cert.volume}
+    for row in summary.get("samples", []):
+        if row["controller"] == "lqr" and float(row["torque_limit"]) == limit and row["volume"] > 0:
+            facts["sampled_lqr_volume"] = row["volume"]
+            facts["share_of_sampled_volume"] = cert.volume / row["volume"]
+            break
+    return (np.asarray(cert.P, dtype=float), cert.rho), facts
+
+
 def main(argv=None) -> int:
     args = parse_args(argv)
     try:
@@ -182,14 +202,30 @@ def main(argv=None) -> int:
         print(f"stopped with {result.runs_done_now} runs done; continue with --resume", file=sys.stderr)
         return 3
     summary = summarise(result.table, spec)
+    if certificate is None and "lqr" in spec.controllers and spec.torque_limits:
+        certificate, summary["certificate"] = _lqr_certificate(spec, summary)
     fresh = result.runs_done_now == result.runs_total
     summary["timing"] = timing(
         result.table, wall_s=result.wall_s if fresh else None, workers=result.workers if fresh else None
     )
     atomic_write_text(args.out / "summary.json", summary_json(summary))
-    atomic_write_text(args.out / "summary.md", summary_markdown(summary))
+    markdown = summary_markdown(summary)
+    if "certificate" in summary:
+        c = summary["certificate"]
+        markdown += (
+            f"\n\n## The certified set\n\nClipped LQR at {c['torque_limit']:g} N·m: x^T S x <= {c['rho']:.4g} "
+            f"(SOS level {c['rho_sos']:.4g}; S the DARE solution), 4-volume {c['volume']:.3g} rad²(rad/s)², drawn "
+            "on every slice."
+        )
+        if "share_of_sampled_volume" in c:
+            markdown += (
+                f" It is {100 * c['share_of_sampled_volume']:.1f}% of lqr's sampled ROA volume "
+                f"({c['sampled_lqr_volume']:.3g}, within the sampled box)."
+            )
+        markdown += "\n"
+    atomic_write_text(args.out / "summary.md", markdown)
     figures = write_figures(result.table, spec, args.out, certificate=certificate)
-    print(summary_markdown(summary))
+    print(markdown)
     overhead = summary["timing"].get("engine_overhead")
     busy = summary["timing"].get("sum_of_run_wall_s_per_worker")
     engine = "" if overhead is None else f" (the runs' own wall time / workers: {busy:.1f} s, overhead {overhead:+.0%})"
