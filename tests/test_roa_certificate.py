@@ -23,6 +23,9 @@ from acrobot_drake.roa import (
 )
 from acrobot_drake.scenario import Scenario
 
+# Every test here needs the SOS solve (SCS, ~3-7 s once per module).
+pytestmark = pytest.mark.slow
+
 LIMIT = 5.0  # N*m, the swing-up scenario's motor
 
 

@@ -80,6 +80,7 @@ class _ContinuousLaw(LeafSystem):
         output.SetAtIndex(0, self._law.torque(to_public(self._x.Eval(context))))
 
 
+@pytest.mark.slow
 def test_pure_pumping_energy_error_decays_as_predicted(model):
     # u = -k E~ q2dot (no PFL, no limit) gives dE~/dt = -k E~ q2dot^2 (frictionless: dE/dt = q2dot u), so
     # E~(t) = E~(0) exp(-k * integral q2dot^2 dt). Simulated continuously by Drake (RK3, accuracy 1e-10), logged
