@@ -63,11 +63,11 @@ class GridSlice:
     axes: list[str] = dataclasses.field(default_factory=lambda: ["q1", "q2"])
     # The default: the (q1, q2) slice at zero speed, sheared along the band
     # q2 ~ -2.3 q1 where clipped LQR balances at 3 N*m (it reaches |q1| ~ 0.2 rad
-    # and is ~0.1 rad wide in q2 + 2.3 q1). Coarse (0.04 x 0.02 rad cells),
-    # because today a fallen MPC run costs ~100x a balanced one (no early stop).
-    min: list[float] = dataclasses.field(default_factory=lambda: [-0.2, -0.06])
-    max: list[float] = dataclasses.field(default_factory=lambda: [0.2, 0.06])
-    num: list[int] = dataclasses.field(default_factory=lambda: [11, 7])
+    # and is ~0.1 rad wide in q2 + 2.3 q1; the NMPC's band is wider and longer),
+    # in cells of 0.025 x 0.02 rad.
+    min: list[float] = dataclasses.field(default_factory=lambda: [-0.25, -0.08])
+    max: list[float] = dataclasses.field(default_factory=lambda: [0.25, 0.08])
+    num: list[int] = dataclasses.field(default_factory=lambda: [21, 9])
     at: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0])
     shear: float = -2.3
 
@@ -235,10 +235,10 @@ class SweepSpec:
     """
 
     name: str = "roa-3nm"
-    description: str = "ROA of clipped LQR and the MPC at 3 N*m on the (q1, q2) slice at zero speed"
+    description: str = "ROA of every balancing controller at 3 N*m on the (q1, q2) slice at zero speed"
     base: str = "torque-limited"
     duration: float = 5.0
-    controllers: list[str] = dataclasses.field(default_factory=lambda: ["lqr", "mpc"])
+    controllers: list[str] = dataclasses.field(default_factory=lambda: ["lqr", "mpc", "mpc_paper", "nmpc"])
     torque_limits: list[float] = dataclasses.field(default_factory=lambda: [3.0])
     grids: list[GridSlice] = dataclasses.field(default_factory=lambda: [GridSlice()])
     rays: list[RaySet] = dataclasses.field(default_factory=list)
