@@ -5,14 +5,16 @@ The QP (public order, x in rad and rad/s, u in N*m)::
     minimise   sum_{k=1}^{N-1} x_k^T Q x_k + x_N^T P x_N + sum_{k=0}^{N-1} R u_k^2
     subject to x_{k+1} = Ad x_k + Bd u_k,  x_0 = the measured state,  |u_k| <= torque_limit
 
-with P the DARE solution (``terminal_cost: dare``) or Q (``none``). Its three
+with P the DARE solution (``terminal_cost: dare``) or Q (``none``). Its four
 formulations live in :mod:`acrobot_drake.qp`; the controller applies the first
-input of each solution. The active-set formulation's warm start (the previous
-step's working set) is discrete state of this system, so every run from a fresh
-Context starts cold.
+input of each solution. The ``exact`` (default) and ``active_set`` formulations'
+warm start (the previous step's working set) is discrete state of this system,
+so every run from a fresh Context starts cold.
 
-Fallback policy: when a solve fails (the solver's own status is not "solved"),
-the step applies the saturated LQR of the same design and raises ``fallback``.
+Fallback policy: when a solve fails (``exact``: no plan passed the KKT
+certificate; the others: the solver's own status is not "solved"), the step
+applies the saturated LQR of the same design and raises ``fallback`` (logged
+and counted in the metrics); an uncertified plan is never applied.
 """
 
 import dataclasses
@@ -22,7 +24,7 @@ import numpy as np
 from acrobot_drake.checks import ScenarioError, check_choice, check_int
 from acrobot_drake.controllers.base import ControllerKind, DiscreteController, Step
 from acrobot_drake.design import Design
-from acrobot_drake.qp import FORMULATIONS, ActiveSetMpcProblem, make_mpc_problem
+from acrobot_drake.qp import FORMULATIONS, ActiveSetMpcProblem, ExactMpcQp, make_mpc_problem
 
 #: Terminal costs the MathematicalProgram MPC accepts.
 TERMINAL_COSTS: tuple[str, ...] = ("dare", "none")
@@ -32,7 +34,7 @@ SOLVERS: tuple[str, ...] = ("clarabel", "osqp", "scs")
 
 @dataclasses.dataclass
 class MpcConfig:
-    """The MathematicalProgram MPC: one QP, three exact formulations.
+    """The MathematicalProgram MPC: one QP, four formulations.
 
     Attributes:
         horizon: prediction horizon N, in control steps (N * dt seconds).
@@ -41,25 +43,30 @@ class MpcConfig:
             ``"none"`` leaves x_N unweighted beyond Q.
         solver: the QP solver of the ``sparse`` and ``naive`` formulations,
             pinned explicitly (never ``Solve()``'s choice).
-        formulation: ``"active_set"`` (pre-stabilised variables, an active set
-            of equality-constrained programs; needs terminal_cost ``"dare"``),
-            ``"sparse"`` ((x, u) program built once) or ``"naive"`` (rebuilt
-            every step). All three solve the same QP; see :mod:`acrobot_drake.qp`.
+        formulation: ``"exact"`` (the default: working sets solved by a
+            Riccati recursion over the free inputs, every plan certified by the
+            full QP's KKT conditions, no fallback on any benchmark state at
+            N = 200; data read from the sparse program; needs terminal_cost
+            ``"dare"``), ``"active_set"`` (the previous default: an active set of
+            Drake equality-constrained programs, a Clarabel safeguard where it
+            gives up; needs ``"dare"``), ``"sparse"`` ((x, u) program built once)
+            or ``"naive"`` (rebuilt every step). All solve the same QP; see
+            :mod:`acrobot_drake.qp` and docs/benchmark.md.
     """
 
     horizon: int = 200
     terminal_cost: str = "dare"
     solver: str = "clarabel"
-    formulation: str = "active_set"
+    formulation: str = "exact"
 
 
 class MpcController(DiscreteController):
     """The MathematicalProgram MPC; applies the first input of each solution.
 
     Ports as every :class:`~acrobot_drake.controllers.base.DiscreteController`.
-    State besides the held outputs: the working set of the last solve (N,),
-    each step's sign in {-1, 0, +1} (held at -limit, free, held at +limit),
-    the warm start of the active-set formulation.
+    State besides the held outputs (``exact`` and ``active_set`` only): the
+    working set of the last solve (N,), each step's sign in {-1, 0, +1} (held
+    at -limit, free, held at +limit), the next step's warm start.
     """
 
     solves_optimisation = True
@@ -72,7 +79,7 @@ class MpcController(DiscreteController):
         horizon: int,
         terminal_cost: str,
         solver: str,
-        formulation: str = "active_set",
+        formulation: str = "exact",
         problem=None,
     ):
         """
@@ -80,8 +87,10 @@ class MpcController(DiscreteController):
             design: the linear model, weights, DLQR and torque limit.
             dt: control period, s.
             horizon, terminal_cost, solver, formulation: as :class:`MpcConfig`.
-            problem: a ready-made formulation to use instead (anything with
-                ``solve(x0) -> U | None``), e.g. the tight-tolerance reference.
+            problem: a ready-made formulation to use instead (an
+                :class:`~acrobot_drake.qp.ExactMpcQp`, an
+                :class:`~acrobot_drake.qp.ActiveSetMpcProblem`, or anything with
+                ``solve(x0) -> U | None``, e.g. the tight-tolerance reference).
         """
         super().__init__(dt=dt)
         if problem is None:
@@ -90,7 +99,8 @@ class MpcController(DiscreteController):
             )
         self._problem = problem
         self._design = design
-        self._warm = isinstance(problem, ActiveSetMpcProblem)
+        self._exact = isinstance(problem, ExactMpcQp)
+        self._warm = self._exact or isinstance(problem, ActiveSetMpcProblem)
         if self._warm:
             self._working_index = self.DeclareDiscreteState(problem.horizon)
 
@@ -103,7 +113,14 @@ class MpcController(DiscreteController):
         return self._design
 
     def _compute(self, context, x, discrete_state) -> Step:
-        if self._warm:
+        if self._exact:
+            signs = context.get_discrete_state(self._working_index).get_value()
+            U, working, info = self._problem.solve(x, signs.astype(np.int8))
+            # On a fallback the solver returns an empty working set: the next step starts cold.
+            discrete_state.get_mutable_vector(self._working_index).SetFromVector(working.astype(float))
+            if info.fallback:
+                U = None
+        elif self._warm:
             signs = context.get_discrete_state(self._working_index).get_value()
             working = {int(i): float(signs[i]) for i in np.flatnonzero(signs)}
             U = self._problem.solve(x, working)
@@ -137,15 +154,15 @@ def _validate(config: MpcConfig, *, scenario, label: str) -> None:
     check_choice(config.terminal_cost, f"{label}.terminal_cost", TERMINAL_COSTS)
     check_choice(config.solver, f"{label}.solver", SOLVERS)
     check_choice(config.formulation, f"{label}.formulation", FORMULATIONS)
-    if config.formulation == "active_set" and config.terminal_cost != "dare":
+    if config.formulation in ("exact", "active_set") and config.terminal_cost != "dare":
         raise ScenarioError(
-            f"{label}.formulation 'active_set' needs {label}.terminal_cost 'dare' (its cost identity uses the DARE "
+            f"{label}.formulation {config.formulation!r} needs {label}.terminal_cost 'dare' (its cost identity uses the DARE "
             f"solution), got {config.terminal_cost!r}; use formulation 'sparse'"
         )
 
 
 def _describe(config: MpcConfig, *, design: Design, scenario) -> str:
-    solver = f" (solver {config.solver})" if config.formulation != "active_set" else ""
+    solver = f" (solver {config.solver})" if config.formulation in ("sparse", "naive") else ""
     return (
         f"horizon {config.horizon}, terminal cost {config.terminal_cost}, formulation {config.formulation}"
         f"{solver}, |u| <= torque limit as a constraint."
@@ -153,9 +170,13 @@ def _describe(config: MpcConfig, *, design: Design, scenario) -> str:
 
 
 def _memory_bytes(config: MpcConfig, *, scenario) -> float:
-    # The active set's dense L (N, N) and F (N, 4); the sparse program holds
-    # O(N) bindings. 8 bytes a float.
+    # The active set's dense L (N, N) and F (N, 4); the exact solver's condensed
+    # L (N, N, built if its DAQP stage runs), its O(N) recursion arrays and its
+    # int8 history of working sets ((2 N + 10) x N); the sparse program holds
+    # O(N) bindings (the exact one also builds it, to read its data). 8 bytes a float.
     N = config.horizon
+    if config.formulation == "exact":
+        return 8.0 * (N * N + 40 * N) + 2.0 * N * N + 8.0 * 100 * N
     return 8.0 * (N * N + 4 * N) if config.formulation == "active_set" else 8.0 * 100 * N
 
 
@@ -163,8 +184,8 @@ KIND = ControllerKind(
     name="mpc",
     config=MpcConfig,
     build=_build,
-    description="MathematicalProgram MPC: DARE terminal cost, |u| <= torque limit as a constraint, exact active-set "
-    "solve in pre-stabilised variables (or the sparse (x, u) program: formulation)",
+    description="MathematicalProgram MPC: DARE terminal cost, |u| <= torque limit as a constraint, exact solve "
+    "certified by the KKT conditions (Riccati recursion over the free inputs; or active_set, sparse: formulation)",
     validate=_validate,
     describe=_describe,
     color="tab:orange",

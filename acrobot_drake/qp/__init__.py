@@ -7,10 +7,19 @@ The QP over the horizon N (public order, x in rad and rad/s, u in N*m)::
                |u_k| <= torque_limit
 
 with P the DARE solution S (``terminal_cost="dare"``) or Q (``"none"``, so x_N is
-weighted like every other stage). Three formulations of this one QP:
+weighted like every other stage). Four formulations of this one QP:
 
-``active_set`` (the default, :class:`ActiveSetMpcProblem`)
-    Exact and fast; see its docstring. Pre-stabilised condensed variables
+``exact`` (the default, :class:`ExactMpcQp`)
+    Exact at every state, certified: per working set a Riccati recursion over the
+    free inputs (O(N), compiled with numba), a sequence of working-set guesses
+    (LQR plan, primal-dual active set, saturated horizon, a switch search, DAQP as
+    last proposer), and every returned plan checked against the full QP's KKT
+    conditions; no certified plan means ``info.fallback`` (U is None). Built
+    from the arrays read back out of the sparse :class:`MpcProblem`'s
+    MathematicalProgram (:meth:`ExactMpcQp.from_program`), which stays the
+    single source of the problem's data. Needs ``terminal_cost="dare"``.
+``active_set`` (:class:`ActiveSetMpcProblem`, the previous default)
+    Exact where it converges; see its docstring. Pre-stabilised condensed variables
     v_k = u_k + K x_k make the Hessian a multiple of the identity; an active-set
     loop solves, at each iteration, the MathematicalProgram restricted to the
     working set of saturated steps (equality constraints only, Drake's
@@ -36,15 +45,18 @@ from __future__ import annotations
 
 from acrobot_drake.design import Design
 from acrobot_drake.qp.active_set import ActiveSetMpcProblem
+from acrobot_drake.qp.exact import ExactMpcInfo, ExactMpcQp, qp_arrays_from_program
 from acrobot_drake.qp.reference import ReferenceMpcProblem
 from acrobot_drake.qp.sparse import MpcProblem, NaiveMpcProblem, solve_status_ok
 
 #: The formulations :func:`make_mpc_problem` builds, by name.
-FORMULATIONS: tuple[str, ...] = ("active_set", "sparse", "naive")
+FORMULATIONS: tuple[str, ...] = ("exact", "active_set", "sparse", "naive")
 
 __all__ = [
     "FORMULATIONS",
     "ActiveSetMpcProblem",
+    "ExactMpcInfo",
+    "ExactMpcQp",
     "MpcProblem",
     "NaiveMpcProblem",
     "ReferenceMpcProblem",
@@ -54,18 +66,30 @@ __all__ = [
 
 
 def make_mpc_problem(*, design: Design, horizon: int, terminal_cost: str, solver: str, formulation: str):
-    """Builds the named formulation of the MPC QP (all have ``solve(x0) -> U | None``).
+    """Builds the named formulation of the MPC QP.
+
+    ``exact`` returns an :class:`ExactMpcQp` (``solve(x0, warm) -> (U | None, working, info)``, the working set
+    the caller's to keep); the others have ``solve(x0) -> U | None`` (``active_set`` also takes a warm working
+    set).
 
     Raises:
-        ValueError: unknown formulation, or ``active_set`` without the DARE
-            terminal cost its reformulation rests on.
+        ValueError: unknown formulation, or ``exact`` / ``active_set`` without the DARE
+            terminal cost their reformulation rests on.
     """
+    if formulation in ("exact", "active_set") and terminal_cost != "dare":
+        raise ValueError(
+            f"mpc.formulation {formulation!r} needs mpc.terminal_cost 'dare' (its cost identity uses the DARE "
+            f"solution), got {terminal_cost!r}; use formulation 'sparse'"
+        )
+    if formulation == "exact":
+        # The program is the single source of the QP's data. With N = 1 it has no constraint that holds Ad
+        # (the only one, x_1 - Bd u_0 = Ad x_0, carries it in its per-solve bounds), so the arrays are read
+        # from the same program at N = 2, which has the same Ad, Bd, Q, R, S and limit.
+        if horizon >= 2:
+            return ExactMpcQp.from_program(MpcProblem(design=design, horizon=horizon, terminal_cost="dare"))
+        data = qp_arrays_from_program(MpcProblem(design=design, horizon=2, terminal_cost="dare"))
+        return ExactMpcQp(**{**data, "horizon": int(horizon)})
     if formulation == "active_set":
-        if terminal_cost != "dare":
-            raise ValueError(
-                "mpc.formulation 'active_set' needs mpc.terminal_cost 'dare' (its cost identity uses the DARE "
-                f"solution), got {terminal_cost!r}; use formulation 'sparse'"
-            )
         return ActiveSetMpcProblem(design=design, horizon=horizon)
     if formulation == "sparse":
         return MpcProblem(design=design, horizon=horizon, terminal_cost=terminal_cost, solver=solver)

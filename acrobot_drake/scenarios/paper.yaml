@@ -29,8 +29,10 @@ controller_configs:
     horizon: 200
     terminal_cost: dare
     solver: clarabel
-    # Exact and fast; 'sparse' is the (x, u) program, 'naive' rebuilds it.
-    formulation: active_set
+    # 'exact': Riccati recursion over the free inputs, every plan KKT-certified
+    # (docs/benchmark.md); 'active_set' the previous default; 'sparse' the
+    # (x, u) program; 'naive' rebuilds it every step.
+    formulation: exact
   mpc_paper: !PaperMpcConfig
     horizon: 200
     # W = R = 1 (the paper's "same parameters") is unstable on these parameters;
