@@ -1,12 +1,14 @@
-"""Time the exact MPC (:mod:`acrobot_drake.qp.exact`) and its peers per state set:
-``python -m acrobot_drake.bench.exact``.
+"""Time the exact MPC (:mod:`acrobot_drake.qp.exact`) and its peers per state set: the state-set section of
+``python -m acrobot_drake.bench`` (:func:`run`, :func:`format_markdown`), and on its own
+``python -m acrobot_drake.bench.exact`` (printed only).
 
 For every state set of :mod:`acrobot_drake.bench.state_sets` (closed loops at 2.5, 3 and 4 N*m and a pushed
 closed loop solved warm, in order; random boxes around upright, fallen and spinning states solved cold) prints
 one line: median / p99 / max CPU time (``time.process_time``) and wall time per solve in ms, fallbacks, and the
-max |u_0 - u_ref| in N*m against the reference solve (:class:`acrobot_drake.mpc.ReferenceMpcProblem`), over the
+max |u_0 - u_ref| in N*m against the reference solve (:class:`acrobot_drake.qp.ReferenceMpcProblem`), over the
 states where the reference was polished and certified (the others are counted). Then the peers, cold, on the same
-condensed pre-stabilised QP: DAQP, PIQP and ProxQP (whichever are installed).
+condensed pre-stabilised QP, on a subsample of each set: DAQP (a dependency), PIQP and ProxQP (the ``bench``
+extra; skipped, with the reason, when absent).
 
 The machine is shared: the figures are noisy. Nothing here is asserted by a test.
 """
@@ -31,16 +33,16 @@ from acrobot_drake.qp.exact import ExactMpcQp
 
 
 def exact_qp_for(design, horizon: int, torque_limit: float) -> ExactMpcQp:
-    """The solver for a project ``Design`` (its arrays) under a torque limit."""
-    return ExactMpcQp(
-        Ad=design.model.Ad,
-        Bd=design.model.Bd,
-        Q=design.Q,
-        R=design.R,
-        K=design.K,
-        S=design.S,
-        torque_limit=torque_limit,
+    """The ``mpc`` kind's exact solver for a project ``Design`` under a torque limit (its data read from the
+    sparse MathematicalProgram, as the controller builds it)."""
+    from acrobot_drake.qp import make_mpc_problem
+
+    return make_mpc_problem(
+        design=dataclasses.replace(design, torque_limit=float(torque_limit)),
         horizon=horizon,
+        terminal_cost="dare",
+        solver="clarabel",
+        formulation="exact",
     )
 
 
@@ -171,15 +173,17 @@ class ProxqpPeer(_CondensedPeer):
         return np.asarray(qp.results.x)
 
 
-def available_peers() -> list[type]:
-    peers = []
+def available_peers() -> tuple[list[type], list[tuple[str, str]]]:
+    """(the peer classes whose module imports, [(name, why not) for the others])."""
+    peers, skipped = [], []
     for cls, module in ((DaqpPeer, "daqp"), (PiqpPeer, "piqp"), (ProxqpPeer, "proxsuite")):
         try:
             __import__(module)
-        except ImportError:
+        except ImportError as e:
+            skipped.append((cls.name, f"{module} is not installed ({e}); pip install -e '.[bench]'"))
             continue
         peers.append(cls)
-    return peers
+    return peers, skipped
 
 
 def time_peer(peer: _CondensedPeer, states: np.ndarray, u_ref: np.ndarray) -> dict:
@@ -207,34 +211,98 @@ def _line(name: str, r: dict, width: int) -> str:
     )
 
 
-def run(*, horizon: int, count: int, seed: int, peers: bool, duration: float, peer_states: int, log=print) -> dict:
-    from acrobot_drake.design import design_for
-    from acrobot_drake.scenario import Scenario
+def run(
+    *,
+    design,
+    horizon: int,
+    count: int,
+    seed: int,
+    peers: bool,
+    duration: float,
+    peer_states: int,
+    log=print,
+) -> dict:
+    """Every state set's line for the exact solver and (``peers``) its peers on a subsample.
 
-    design = design_for(Scenario())
+    Args:
+        design: the linear model and weights (its torque limit is replaced per set).
+        horizon: N. count: states per random set. seed: of the random sets and the pushes.
+        duration: s, of each closed loop. peer_states: states per set for the peers (every k-th).
+
+    Returns:
+        {"horizon", "count", "seed", "peer_states", "sets": [per set: name, limit_Nm, states, the figures of
+        :func:`time_exact`, reference_uncertified, peers: [figures of :func:`time_peer` and name]],
+        "skipped_peers": [{name, reason}]}.
+    """
     rng = np.random.default_rng(seed)
-    log(f"N = {horizon}; ms per solve as median p99 max; max err = max |u0 - u_ref| N*m over certified references")
+    log(f"state sets: N = {horizon}; ms per solve as median p99 max; max err = max |u0 - u_ref| N*m")
     sets = state_sets(rng, count, duration)
     width = max(len(s[0]) for s in sets) + 2
-    report = {"horizon": horizon, "sets": []}
+    peer_classes, skipped = available_peers() if peers else ([], [("peers", "not requested")])
+    for name, reason in skipped:
+        log(f"skipped {name}: {reason}")
+    report = {
+        "horizon": horizon,
+        "count": count,
+        "seed": seed,
+        "peer_states": peer_states,
+        "sets": [],
+        "skipped_peers": [{"name": n, "reason": r} for n, r in skipped],
+    }
     for name, limit, warm, states in sets:
         qp = exact_qp_for(design, horizon, limit)
-        qp.solve(states[0])  # compile (numba caches to disk) outside the timing
+        qp.solve(states[0])  # load the compiled loops (numba caches them on disk) outside the timing
         u_ref = reference_first_inputs(design, horizon, limit, states)
         r = time_exact(qp, states, warm, u_ref)
-        r.update(name=name, limit_Nm=limit, states=len(states), reference_uncertified=int(np.sum(~np.isfinite(u_ref))))
+        r.update(
+            name=name,
+            limit_Nm=limit,
+            warm=warm,
+            states=len(states),
+            reference_uncertified=int(np.sum(~np.isfinite(u_ref))),
+        )
         log(_line(name, r, width) + f" | {r['compared']}/{len(states)} compared | methods {r['methods']}")
-        if peers:
-            r["peers"] = []
-            sub = states[:: max(1, len(states) // peer_states)]
-            sub_ref = u_ref[:: max(1, len(states) // peer_states)]
-            for cls in available_peers():
-                p = time_peer(cls(qp), sub, sub_ref)
-                p["name"] = cls.name
-                r["peers"].append(p)
-                log("  " + _line(cls.name, p, width - 2) + f" | {len(sub)} states")
+        r["peers"] = []
+        stride = max(1, len(states) // max(1, peer_states))
+        sub, sub_ref = states[::stride], u_ref[::stride]
+        for cls in peer_classes:
+            p = time_peer(cls(qp), sub, sub_ref)
+            p.update(name=cls.name, states=len(sub))
+            r["peers"].append(p)
+            log("  " + _line(cls.name, p, width - 2) + f" | {len(sub)} states")
         report["sets"].append(r)
     return report
+
+
+def format_markdown(report: dict) -> str:
+    """The state-set table (one line per set, then each peer's line under it), Markdown."""
+    lines = [
+        f"State sets, N = {report['horizon']}: the exact MPC (`formulation: exact`), warm along the closed loops "
+        f"and cold elsewhere ({report['count']} states per random set, seed {report['seed']}); peers cold on "
+        f"every k-th state of a set (up to {report['peer_states']}), on the same condensed pre-stabilised QP. "
+        "ms per solve, CPU (process time) and wall; max err = max \\|u₀ − u_ref\\| (N·m) over the states where "
+        "the reference solve certified its plan; fallbacks: no certified plan (peers: the solver failed).",
+        "",
+        "| state set | solver | N·m | states | CPU median | CPU p99 | CPU max | wall median | wall p99 | wall max "
+        "| fallbacks | max err (N·m) | compared |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+
+    def row(set_name, solver, limit, states, r, compared):
+        err = "-" if r["max_error_Nm"] is None else f"{r['max_error_Nm']:.1e}"
+        return (
+            f"| {set_name} | {solver} | {limit:g} | {states} | {r['cpu_median_ms']:.3f} | {r['cpu_p99_ms']:.3f} | "
+            f"{r['cpu_max_ms']:.3f} | {r['wall_median_ms']:.3f} | {r['wall_p99_ms']:.3f} | {r['wall_max_ms']:.3f} "
+            f"| {r['fallbacks']} | {err} | {compared} |"
+        )
+
+    for s in report["sets"]:
+        lines.append(row(s["name"], "exact", s["limit_Nm"], s["states"], s, s["compared"]))
+        for p in s["peers"]:
+            lines.append(row("", p["name"], s["limit_Nm"], p["states"], p, "-"))
+    for s in report["skipped_peers"]:
+        lines.append(f"\nSkipped {s['name']}: {s['reason']}.")
+    return "\n".join(lines) + "\n"
 
 
 def main(argv=None) -> int:
@@ -246,7 +314,11 @@ def main(argv=None) -> int:
     parser.add_argument("--no-peers", action="store_true")
     parser.add_argument("--peer-states", type=int, default=50, help="states per set for the peers (a subsample)")
     args = parser.parse_args(argv)
+    from acrobot_drake.design import design_for
+    from acrobot_drake.scenario import Scenario
+
     run(
+        design=design_for(Scenario()),
         horizon=args.horizon,
         count=args.count,
         seed=args.seed,

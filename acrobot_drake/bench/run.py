@@ -1,11 +1,18 @@
 """Benchmark the MPC formulations and peers: ``python -m acrobot_drake.bench``.
 
-One process, one run, one sequence of states: the states a closed-loop MPC
+One process, one run. First one sequence of states: the states a closed-loop MPC
 meets from the scenario's x0 under the torque limit (saturated for part of the
 run). Every formulation solves the MPC QP from each state in order (warm starts
 allowed, as in a controller), timed per control step around the update of the
 program, the solve and the read-out of u_0. Each u_0 is compared with the
-reference solve of the same QP (:class:`acrobot_drake.mpc.ReferenceMpcProblem`).
+reference solve of the same QP (:class:`acrobot_drake.qp.ReferenceMpcProblem`).
+
+Then the state sets (:mod:`acrobot_drake.bench.exact`; ``--no-state-sets`` skips
+them): the exact formulation, the project's candidate, on cold random states in
+growing boxes around upright, fallen and spinning states, a closed loop whose
+estimate is pushed, and the 2.5, 3 and 4 N*m closed loops, one line each with
+CPU and wall time, fallbacks and the max error against the reference; DAQP,
+PIQP and ProxQP as peers on the same QP.
 
 The ``nmpc`` section (:mod:`acrobot_drake.bench.nmpc`; ``--no-nmpc`` skips it)
 times the nonlinear MPC on its own closed-loop run of the scenario and compares
@@ -33,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from acrobot_drake.bench import exact as state_set_bench
 from acrobot_drake.bench.nmpc import format_markdown as format_nmpc_markdown
 from acrobot_drake.bench.nmpc import nmpc_section
 from acrobot_drake.bench.peers import make_peers
@@ -43,7 +51,14 @@ from acrobot_drake.comparison import prepare
 from acrobot_drake.controllers import make_controller, resolve
 from acrobot_drake.design import Design
 from acrobot_drake.loop import simulate
-from acrobot_drake.qp import ActiveSetMpcProblem, MpcProblem, NaiveMpcProblem, ReferenceMpcProblem
+from acrobot_drake.qp import (
+    ActiveSetMpcProblem,
+    ExactMpcQp,
+    MpcProblem,
+    NaiveMpcProblem,
+    ReferenceMpcProblem,
+    make_mpc_problem,
+)
 from acrobot_drake.results.writer import check_output_folder, replace_folder
 from acrobot_drake.scenario import validate
 
@@ -52,6 +67,9 @@ DEFAULT_OUT = Path("results") / "bench"
 #: experiment with a 3 N*m motor (saturated for the first ~0.8 s).
 DEFAULT_SCENARIO = "torque-limited"
 DEFAULT_SWEEP = (25, 50, 100, 200, 400, 800)
+#: States per random set of the state-set section, and per set for its peers.
+DEFAULT_STATE_SET_COUNT = 50
+DEFAULT_STATE_SET_PEERS = 30
 #: |u - u_ref| that counts as a correct step, N*m (the exactness bound the project holds the MPC to).
 CORRECT_TOLERANCE = 1e-6
 
@@ -68,16 +86,27 @@ class Candidate:
 
 class _FirstInput:
     """Adapts a plan-returning problem (``solve -> U | None``) to u_0; an
-    active-set problem is warm-started from its previous solve, as the
+    active-set or exact problem is warm-started from its previous solve, as the
     controller does (there from its Context)."""
 
     def __init__(self, problem):
         self._problem = problem
         self._warm = isinstance(problem, ActiveSetMpcProblem)
+        self._exact = isinstance(problem, ExactMpcQp)
+        self._working = None  # the exact solver's last working set (the controller keeps it in its Context)
 
     def solve(self, x0):
+        if self._exact:
+            U, self._working, info = self._problem.solve(x0, self._working)
+            return None if info.fallback else float(U[0])
         U = self._problem.solve(x0, self._problem.last_working) if self._warm else self._problem.solve(x0)
         return None if U is None else float(U[0])
+
+
+def _exact(design: Design, horizon: int) -> ExactMpcQp:
+    return make_mpc_problem(
+        design=design, horizon=horizon, terminal_cost="dare", solver="clarabel", formulation="exact"
+    )
 
 
 class _SaturatedLqr:
@@ -91,11 +120,14 @@ class _SaturatedLqr:
 def drake_candidates() -> list[Candidate]:
     """The project's formulations and the saturated-LQR floor, in report order."""
     return [
-        Candidate(
-            "active_set (this project)", "project", lambda d, n: _FirstInput(ActiveSetMpcProblem(design=d, horizon=n))
-        ),
+        Candidate("exact (this project)", "project", lambda d, n: _FirstInput(_exact(d, n))),
         Candidate(
             "sparse, built once (Drake baseline)", "drake", lambda d, n: _FirstInput(MpcProblem(design=d, horizon=n))
+        ),
+        Candidate(
+            "active_set (previous default)",
+            "project",
+            lambda d, n: _FirstInput(ActiveSetMpcProblem(design=d, horizon=n)),
         ),
         Candidate("naive, rebuilt every step", "drake", lambda d, n: _FirstInput(NaiveMpcProblem(design=d, horizon=n))),
         Candidate("saturated LQR (floor)", "floor", lambda d, n: _SaturatedLqr(d)),
@@ -237,14 +269,19 @@ def run_benchmark(
     peers: bool,
     closed_loop: bool,
     nmpc: bool = False,
+    state_sets: int = 0,
+    state_set_peers: int = 0,
     log=print,
 ) -> dict:
     """Runs the whole benchmark and returns its figures (see the module docstring).
 
     Args:
         nmpc: also run the ``nmpc`` section (:mod:`acrobot_drake.bench.nmpc`), under ``report["nmpc"]``.
+        state_sets: states per random set of the state-set section (:mod:`acrobot_drake.bench.exact`), under
+            ``report["state_sets"]``; 0 skips it.
+        state_set_peers: states per set for its peers (DAQP, PIQP, ProxQP); 0: no peers.
     """
-    scenario, design, _ = prepare(with_mpc(scenario, horizon=horizon, formulation="active_set", terminal_cost="dare"))
+    scenario, design, _ = prepare(with_mpc(scenario, horizon=horizon, formulation="exact", terminal_cost="dare"))
     log(f"state sequence: closed-loop mpc, {scenario.duration:g} s, torque limit {scenario.torque_limit:g} N*m")
     states = state_sequence(scenario, design)
     report = {
@@ -302,7 +339,7 @@ def run_benchmark(
                 report["sweep"]["results"].setdefault(c.name, []).append({"horizon": n, **row})
     if closed_loop:
         report["closed_loop"] = []
-        for formulation in ("active_set", "sparse"):
+        for formulation in ("exact", "active_set", "sparse"):
             sc = with_mpc(scenario, formulation=formulation, horizon=horizon)
             controller = make_controller("mpc", design=design, scenario=sc)
             log(f"closed loop: mpc ({formulation}), {sc.duration:g} s simulated")
@@ -320,6 +357,17 @@ def run_benchmark(
                     "fallbacks": int(run.fallback.sum()),
                 }
             )
+    if state_sets:
+        report["state_sets"] = state_set_bench.run(
+            design=design,
+            horizon=horizon,
+            count=state_sets,
+            seed=scenario.seed,
+            peers=state_set_peers > 0,
+            duration=scenario.duration,
+            peer_states=state_set_peers,
+            log=log,
+        )
     if nmpc:
         report["nmpc"] = nmpc_section(scenario=scenario, design=design, repeats=repeats, log=log)
     return report
@@ -374,7 +422,10 @@ def format_markdown(report: dict) -> str:
                 f"| mpc ({r['formulation']}) | {r['simulated_s']:g} | {r['wall_s']:.2f} | "
                 f"{r['real_time_factor']:.2f} | {r['controller_median_ms']:.3f} | {r['fallbacks']} |"
             )
-    return "\n".join(lines) + "\n"
+    text = "\n".join(lines) + "\n"
+    if "state_sets" in report:
+        text += "\n" + state_set_bench.format_markdown(report["state_sets"])
+    return text
 
 
 def plot_sweep(report: dict, path: Path) -> None:
@@ -441,6 +492,16 @@ def _horizons(text: str) -> tuple[int, ...]:
     return values
 
 
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return value
+
+
 def _positive_int(text: str) -> int:
     try:
         value = int(text)
@@ -455,13 +516,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(
         prog="python -m acrobot_drake.bench",
         description=(
-            "Time the MPC's formulations (this project's active set, Drake's sparse baseline, the naive "
-            "rebuilt program), saturated LQR and installed peers (cvxpy + Clarabel, do-mpc) on one sequence of "
-            "closed-loop states, check every input against a reference solve, sweep the horizon and measure "
-            "the closed loop's real-time factor."
+            "Time the MPC's formulations (this project's exact solver, Drake's sparse baseline, the previous "
+            "active set, the naive rebuilt program), saturated LQR and installed peers (cvxpy + Clarabel, do-mpc) "
+            "on one sequence of closed-loop states, check every input against a reference solve, sweep the "
+            "horizon, measure the closed loop's real-time factor, and time the exact solver with DAQP, PIQP and "
+            "ProxQP as peers on state sets beyond the closed loop (cold boxes, fallen, spinning, pushed, the "
+            "2.5/3/4 N*m loops)."
         ),
         epilog="Writes bench.json, bench.md, horizon_sweep.png and nmpc.md into --out. Peers: pip install -e "
-        "'.[bench]'.",
+        "'.[bench]' (cvxpy, do-mpc, PIQP, ProxQP; DAQP is a dependency).",
     )
     parser.add_argument(
         "--out", type=output_folder, default=DEFAULT_OUT, metavar="DIR", help=f"output folder ({DEFAULT_OUT})"
@@ -488,6 +551,21 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--no-closed-loop", action="store_true", help="skip the real-time-factor runs")
     parser.add_argument(
         "--no-nmpc", action="store_true", help="skip the nmpc section (time per step, QP iterations, resets, |du|)"
+    )
+    parser.add_argument("--no-state-sets", action="store_true", help="skip the state-set section")
+    parser.add_argument(
+        "--state-set-count",
+        type=_positive_int,
+        default=DEFAULT_STATE_SET_COUNT,
+        metavar="K",
+        help=f"states per random state set ({DEFAULT_STATE_SET_COUNT})",
+    )
+    parser.add_argument(
+        "--state-set-peers",
+        type=_non_negative_int,
+        default=DEFAULT_STATE_SET_PEERS,
+        metavar="K",
+        help=f"states per set for DAQP, PIQP and ProxQP ({DEFAULT_STATE_SET_PEERS}; 0: none)",
     )
     return parser
 
@@ -542,6 +620,8 @@ def main(argv: list[str] | None = None) -> int:
             peers=not args.no_peers,
             closed_loop=not args.no_closed_loop,
             nmpc=not args.no_nmpc,
+            state_sets=0 if args.no_state_sets else args.state_set_count,
+            state_set_peers=args.state_set_peers,
             log=log,
         )
         paths = write_report(report, args.out)
