@@ -19,7 +19,7 @@ and what in DIR it reads. DIR holds what those commands write:
     DIR/torque2.5/         python -m acrobot_drake.compare --torque-limit 2.5 --out DIR/torque2.5
     DIR/scenarios/table.md python -m acrobot_drake.scenarios_table --out DIR/scenarios
     DIR/bench/bench.md     python -m acrobot_drake.bench --no-sweep --no-peers --out DIR/bench
-    DIR/bench/nmpc.md      (the same run: its nmpc section)
+    DIR/bench/nmpc.md      (the same run: its nmpc section; bench.md's state-set table is its own region)
     DIR/nmpc_edge/         python -m acrobot_drake.compare --controllers lqr,mpc,nmpc --x0 0.03 0 0 0
                                --torque-limit 3 --out DIR/nmpc_edge
     DIR/nmpc_demo/         the same from --x0 0.026 0 0 0, --out DIR/nmpc_demo
@@ -75,6 +75,26 @@ def _file(relative: str) -> Callable[[Path], str]:
         if not path.is_file():
             raise DocsError(f"no {relative} in {str(folder)!r} (run the command that writes it, or omit --from)")
         return path.read_text().strip()
+
+    return read
+
+
+#: The line that opens the state-set table in bench.md (acrobot_drake/bench/exact.py's format_markdown).
+STATE_SETS_START = "State sets, N = "
+
+
+def _bench(part: str) -> Callable[[Path], str]:
+    """bench.md's main tables (``part="main"``) or its state-set table (``"state_sets"``)."""
+
+    def read(folder: Path) -> str:
+        text = _file("bench/bench.md")(folder)
+        lines = text.splitlines()
+        start = next((i for i, ln in enumerate(lines) if ln.startswith(STATE_SETS_START)), None)
+        if part == "main":
+            return text if start is None else "\n".join(lines[:start]).strip()
+        if start is None:
+            raise DocsError(f"bench/bench.md in {str(folder)!r} has no state-set table (run without --no-state-sets)")
+        return "\n".join(lines[start:]).strip()
 
     return read
 
@@ -136,8 +156,9 @@ REGIONS: dict[str, Region] = {
     "scenarios_table": Region(
         "python -m acrobot_drake.scenarios_table --out {dir}/scenarios", _file("scenarios/table.md")
     ),
-    "bench_table": Region(
-        "python -m acrobot_drake.bench --no-sweep --no-peers --out {dir}/bench", _file("bench/bench.md")
+    "bench_table": Region("python -m acrobot_drake.bench --no-sweep --no-peers --out {dir}/bench", _bench("main")),
+    "state_sets_table": Region(
+        "python -m acrobot_drake.bench --no-sweep --no-peers --out {dir}/bench", _bench("state_sets")
     ),
     "nmpc_bench_table": Region(
         "python -m acrobot_drake.bench --no-sweep --no-peers --out {dir}/bench", _file("bench/nmpc.md")

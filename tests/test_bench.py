@@ -29,6 +29,8 @@ def short_report():
         sweep_stride=6,
         peers=False,
         closed_loop=True,
+        state_sets=4,
+        state_set_peers=2,
         log=lambda m: None,
     )
 
@@ -43,9 +45,10 @@ def test_every_drake_formulation_agrees_with_the_reference(short_report):
     iterations = short_report["active_set_iterations"]
     assert iterations["safeguard_solves"] == 0
     assert sum(iterations["per_state"].values()) == short_report["states"]
-    # The project's formulation: every step within the project's 1e-6 N*m bound.
-    fast = rows["active_set (this project)"]
-    assert fast["successes"] == fast["steps"] == fast["within_tolerance"]
+    # The project's formulation and the previous one: every step within the project's 1e-6 N*m bound.
+    for name in ("exact (this project)", "active_set (previous default)"):
+        fast = rows[name]
+        assert fast["successes"] == fast["steps"] == fast["within_tolerance"], name
     # Clarabel at its default tolerances: within 1e-4 N*m (measured ~2e-5 at N = 200).
     for name in ("sparse, built once (Drake baseline)", "naive, rebuilt every step"):
         assert rows[name]["successes"] == rows[name]["steps"]
@@ -54,9 +57,35 @@ def test_every_drake_formulation_agrees_with_the_reference(short_report):
     # or the reference comparison would be blind.
     assert rows["saturated LQR (floor)"]["max_abs_du"] > 1e-3
     # Every formulation of the sweep agrees too, at every horizon.
-    for row in short_report["sweep"]["results"]["active_set (this project)"]:
+    for row in short_report["sweep"]["results"]["exact (this project)"]:
         assert row["within_tolerance"] == row["steps"], row
     assert all(r["fallbacks"] == 0 for r in short_report["closed_loop"])
+
+
+def test_state_sets_exact_everywhere_and_peers_agree(short_report):
+    # Every state set of the issue has its line; the exact solver never falls back, and where the reference
+    # certified its plan the first inputs agree to the project's 1e-6 N*m bound. Each set's peers (DAQP always,
+    # a dependency; PIQP and ProxQP when installed, else listed as skipped) agree with the exact u_0 wherever
+    # they report success: DAQP, an active-set method, to 1e-6 N*m; PIQP (interior point) and ProxQP
+    # (proximal augmented Lagrangian), only as close as their 1e-10 tolerances on this badly scaled QP allow,
+    # to 1e-4 N*m (measured up to 3e-6 N*m, PIQP at 1 N*m).
+    sets = short_report["state_sets"]
+    names = [s["name"] for s in sets["sets"]]
+    for fragment in ("closed loop 2.5", "closed loop 3", "closed loop 4", "pushed", "box x1", "box x20", "fallen"):
+        assert any(fragment in n for n in names), fragment
+    peers_seen = set()
+    for s in sets["sets"]:
+        assert s["fallbacks"] == 0, s["name"]
+        assert s["max_error_Nm"] is None or s["max_error_Nm"] <= 1e-6, s["name"]
+        for p in s["peers"]:
+            peers_seen.add(p["name"])
+            bound = 1e-6 if "DAQP" in p["name"] else 1e-4
+            assert p["max_from_exact_Nm"] is None or p["max_from_exact_Nm"] <= bound, (s["name"], p["name"])
+    assert any("DAQP" in n for n in peers_seen)
+    skipped = {p["name"] for p in sets["skipped_peers"]}
+    assert len(peers_seen) + len(skipped) == 3
+    # The closed loops compare at least some certified references (else "max err" would be vacuous).
+    assert sum(s["compared"] for s in sets["sets"] if "closed loop" in s["name"]) >= 50
 
 
 def test_report_is_json_and_markdown(short_report, tmp_path):
@@ -66,6 +95,7 @@ def test_report_is_json_and_markdown(short_report, tmp_path):
     assert loaded["formulations"][0]["max_abs_du"] == short_report["formulations"][0]["max_abs_du"]
     table = (tmp_path / "bench.md").read_text()
     assert all(r["name"] in table for r in short_report["formulations"])
+    assert all(f"| {s['name']} | exact |" in table for s in short_report["state_sets"]["sets"])
 
 
 @pytest.mark.parametrize(

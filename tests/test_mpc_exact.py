@@ -102,7 +102,8 @@ def test_exact_optimum_on_each_state_set(design, name):
 
 @pytest.mark.parametrize("horizon", [25, 800])
 def test_exact_at_short_and_long_horizons(design, horizon):
-    # The horizons the MPC is held to (25 to 800), on box x1 states (3 N*m), 1e-6 N*m as above where the reference certified.
+    # The horizons the MPC is held to (25 to 800), on box x1 states (3 N*m), 1e-6 N*m as above where the
+    # reference certified.
     # (At N = 800 the reference fails on some of them, and on box x3 states so does this solver at times: see
     # the module docstring of acrobot_drake.qp.exact.)
     rng = np.random.default_rng(4)

@@ -155,7 +155,11 @@ def test_closed_loop_active_set_and_sparse_formulations_give_the_same_run(scenar
     # (rad, rad/s) leave room for the integrator's error control to amplify
     # it at the exit from saturation.
     sc = dataclasses.replace(scenario, torque_limit=LIMIT, duration=2.0)
-    fast = simulate(scenario=sc, controller=make_controller("mpc", design=limited, scenario=sc))
+    active_set = MpcController(
+        design=limited, dt=sc.dt, horizon=N, terminal_cost="dare", solver="clarabel", formulation="active_set"
+    )
+    active_set.set_name("mpc")
+    fast = simulate(scenario=sc, controller=active_set)
     reference = MpcController(
         design=limited,
         dt=sc.dt,

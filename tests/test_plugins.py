@@ -57,7 +57,10 @@ def test_one_diagram_run_from_fresh_contexts_gives_the_same_logs(kind, scenario_
     assert not np.array_equal(elsewhere.x, first.x)
     if kind == "mpc" and scenario_name == "torque-limited":
         mpc = built.diagram.GetSubsystemByName("mpc")
-        assert mpc.problem.last_working, "the last solve must end with steps held at the limit for this to bite"
+        # The exact solver holds no per-step state; its working set lives in the Context. Solved at the last
+        # logged state, the plan must hold steps at the limit for this test to bite.
+        _, working, _ = mpc.problem.solve(first.x[-1])
+        assert working.any(), "the last solve must end with steps held at the limit for this to bite"
 
 
 @dataclasses.dataclass
@@ -190,7 +193,8 @@ def test_the_mpc_warm_start_is_discrete_state_of_its_context(scenario, design):
     updated = controller.EvalUniquePeriodicDiscreteUpdate(context).get_vector(working).get_value()
     held = np.flatnonzero(updated)
     assert held.size > 10 and set(updated[held]) == {-1.0, 1.0}
-    assert dict(controller.problem.last_working) == {int(i): float(updated[i]) for i in held}
+    _, working_set, _ = controller.problem.solve(sc.x0_array)  # the same solve, outside the system
+    np.testing.assert_array_equal(updated, working_set)
     assert np.count_nonzero(context.get_discrete_state(working).get_value()) == 0  # the input Context is untouched
 
 

@@ -89,8 +89,12 @@ def _stats(cpu: list[float], wall: list[float]) -> dict:
     }
 
 
-def time_exact(qp: ExactMpcQp, states: np.ndarray, warm: bool, u_ref: np.ndarray) -> dict:
-    """Solves every state (warm along the sequence if ``warm``), timed per solve."""
+def time_exact(qp: ExactMpcQp, states: np.ndarray, warm: bool, u_ref: np.ndarray) -> tuple[dict, np.ndarray]:
+    """Solves every state (warm along the sequence if ``warm``), timed per solve.
+
+    Returns:
+        (figures, u_0 per state in N*m, NaN on a fallback).
+    """
     cpu, wall, u0 = [], [], np.full(len(states), np.nan)
     fallbacks, iterations, methods = 0, [], {}
     working = None
@@ -107,7 +111,7 @@ def time_exact(qp: ExactMpcQp, states: np.ndarray, warm: bool, u_ref: np.ndarray
             u0[i] = U[0]
     ok = np.isfinite(u_ref) & np.isfinite(u0)
     err = np.abs(u0[ok] - u_ref[ok])
-    return {
+    figures = {
         **_stats(cpu, wall),
         "fallbacks": fallbacks,
         "max_error_Nm": float(err.max()) if err.size else None,
@@ -115,6 +119,7 @@ def time_exact(qp: ExactMpcQp, states: np.ndarray, warm: bool, u_ref: np.ndarray
         "max_iterations": int(max(iterations)),
         "methods": methods,
     }
+    return figures, u0
 
 
 class _CondensedPeer:
@@ -186,7 +191,9 @@ def available_peers() -> tuple[list[type], list[tuple[str, str]]]:
     return peers, skipped
 
 
-def time_peer(peer: _CondensedPeer, states: np.ndarray, u_ref: np.ndarray) -> dict:
+def time_peer(peer: _CondensedPeer, states: np.ndarray, u_ref: np.ndarray, u_exact: np.ndarray) -> dict:
+    """Cold solves of every state, timed; errors against the reference (where it certified) and against the
+    exact solver's certified u_0 (every state it solved: also where the reference did not certify)."""
     cpu, wall, u0, failures = [], [], np.full(len(states), np.nan), 0
     for i, x in enumerate(states):
         c0, w0 = time.process_time(), time.perf_counter()
@@ -199,7 +206,14 @@ def time_peer(peer: _CondensedPeer, states: np.ndarray, u_ref: np.ndarray) -> di
             u0[i] = u
     ok = np.isfinite(u_ref) & np.isfinite(u0)
     err = np.abs(u0[ok] - u_ref[ok])
-    return {**_stats(cpu, wall), "fallbacks": failures, "max_error_Nm": float(err.max()) if err.size else None}
+    both = np.isfinite(u_exact) & np.isfinite(u0)
+    off = np.abs(u0[both] - u_exact[both])
+    return {
+        **_stats(cpu, wall),
+        "fallbacks": failures,
+        "max_error_Nm": float(err.max()) if err.size else None,
+        "max_from_exact_Nm": float(off.max()) if off.size else None,
+    }
 
 
 def _line(name: str, r: dict, width: int) -> str:
@@ -253,7 +267,7 @@ def run(
         qp = exact_qp_for(design, horizon, limit)
         qp.solve(states[0])  # load the compiled loops (numba caches them on disk) outside the timing
         u_ref = reference_first_inputs(design, horizon, limit, states)
-        r = time_exact(qp, states, warm, u_ref)
+        r, u_exact = time_exact(qp, states, warm, u_ref)
         r.update(
             name=name,
             limit_Nm=limit,
@@ -264,12 +278,13 @@ def run(
         log(_line(name, r, width) + f" | {r['compared']}/{len(states)} compared | methods {r['methods']}")
         r["peers"] = []
         stride = max(1, len(states) // max(1, peer_states))
-        sub, sub_ref = states[::stride], u_ref[::stride]
+        sub, sub_ref, sub_exact = states[::stride], u_ref[::stride], u_exact[::stride]
         for cls in peer_classes:
-            p = time_peer(cls(qp), sub, sub_ref)
+            p = time_peer(cls(qp), sub, sub_ref, sub_exact)
             p.update(name=cls.name, states=len(sub))
             r["peers"].append(p)
-            log("  " + _line(cls.name, p, width - 2) + f" | {len(sub)} states")
+            off = "-" if p["max_from_exact_Nm"] is None else f"{p['max_from_exact_Nm']:.1e}"
+            log("  " + _line(cls.name, p, width - 2) + f" | vs exact {off} | {len(sub)} states")
         report["sets"].append(r)
     return report
 
@@ -281,19 +296,23 @@ def format_markdown(report: dict) -> str:
         f"and cold elsewhere ({report['count']} states per random set, seed {report['seed']}); peers cold on "
         f"every k-th state of a set (up to {report['peer_states']}), on the same condensed pre-stabilised QP. "
         "ms per solve, CPU (process time) and wall; max err = max \\|u₀ − u_ref\\| (N·m) over the states where "
-        "the reference solve certified its plan; fallbacks: no certified plan (peers: the solver failed).",
+        "the reference solve certified its plan (compared: on how many); from exact: a peer's "
+        "max \\|u₀ − u₀ of exact\\| (N·m) over the states both solved; "
+        "fallbacks: no certified plan (peers: the solver reported a failure).",
         "",
         "| state set | solver | N·m | states | CPU median | CPU p99 | CPU max | wall median | wall p99 | wall max "
-        "| fallbacks | max err (N·m) | compared |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| fallbacks | max err (N·m) | compared | from exact (N·m) |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
 
     def row(set_name, solver, limit, states, r, compared):
         err = "-" if r["max_error_Nm"] is None else f"{r['max_error_Nm']:.1e}"
+        off = r.get("max_from_exact_Nm", "-")
+        off = "-" if off is None else (off if isinstance(off, str) else f"{off:.1e}")
         return (
             f"| {set_name} | {solver} | {limit:g} | {states} | {r['cpu_median_ms']:.3f} | {r['cpu_p99_ms']:.3f} | "
             f"{r['cpu_max_ms']:.3f} | {r['wall_median_ms']:.3f} | {r['wall_p99_ms']:.3f} | {r['wall_max_ms']:.3f} "
-            f"| {r['fallbacks']} | {err} | {compared} |"
+            f"| {r['fallbacks']} | {err} | {compared} | {off} |"
         )
 
     for s in report["sets"]:

@@ -156,8 +156,8 @@ def _validate(config: MpcConfig, *, scenario, label: str) -> None:
     check_choice(config.formulation, f"{label}.formulation", FORMULATIONS)
     if config.formulation in ("exact", "active_set") and config.terminal_cost != "dare":
         raise ScenarioError(
-            f"{label}.formulation {config.formulation!r} needs {label}.terminal_cost 'dare' (its cost identity uses the DARE "
-            f"solution), got {config.terminal_cost!r}; use formulation 'sparse'"
+            f"{label}.formulation {config.formulation!r} needs {label}.terminal_cost 'dare' (its cost identity "
+            f"uses the DARE solution), got {config.terminal_cost!r}; use formulation 'sparse'"
         )
 
 
