@@ -4,6 +4,7 @@ Usage:
     python analysis/docs_tables.py                 # run the commands into results/docs/, then fill
     python analysis/docs_tables.py --from DIR      # fill from results DIR/ written earlier
     python analysis/docs_tables.py --from DIR --check   # exit 1 if a file would change
+    python analysis/docs_tables.py --from DIR --only torque2.5_table   # fill only the named regions
 
 A table in the docs sits between two marker lines::
 
@@ -215,18 +216,21 @@ def regions_of(text: str, *, where: str = "") -> list[tuple[str, int, int]]:
 
 
 def fill(text: str, bodies: dict[str, str], *, where: str = "") -> str:
-    """``text`` with every marked region's body replaced by ``bodies[name]``."""
+    """``text`` with every marked region's body replaced by ``bodies[name]`` (regions not in it are kept)."""
     lines = text.splitlines()
     for name, begin, end in reversed(regions_of(text, where=where)):
-        lines[begin + 1 : end] = bodies[name].splitlines()
+        if name in bodies:
+            lines[begin + 1 : end] = bodies[name].splitlines()
     return "\n".join(lines) + ("\n" if text.endswith("\n") else "")
 
 
-def run_commands(folder: Path) -> None:
-    """Runs every command of :data:`REGIONS` once (the two scenario-table regions share one run)."""
+def run_commands(folder: Path, only: set[str] | None = None) -> None:
+    """Runs every command of :data:`REGIONS` (or of the ``only`` ones) once (regions of one run share it)."""
     folder.mkdir(parents=True, exist_ok=True)
     done = set()
-    for region in REGIONS.values():
+    for name, region in REGIONS.items():
+        if only is not None and name not in only:
+            continue
         command = region.command.format(dir=folder)
         if command in done:
             continue
@@ -248,14 +252,24 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--from", dest="source", type=Path, metavar="DIR", help="results written earlier (no runs)")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR", help=f"where runs go ({DEFAULT_OUT})")
     parser.add_argument("--check", action="store_true", help="change nothing; exit 1 if a file would change")
+    parser.add_argument(
+        "--only", metavar="NAMES", help="comma-separated region names: fill (and, without --from, measure) only these"
+    )
     args = parser.parse_args(argv)
     try:
         files = {path: path.read_text() for path in doc_files()}
         wanted = {name for path, text in files.items() for name, _, _ in regions_of(text, where=str(path))}
+        only = None
+        if args.only is not None:
+            only = {n.strip() for n in args.only.split(",") if n.strip()}
+            unknown = sorted(only - set(REGIONS))
+            if unknown:
+                raise DocsError(f"--only: unknown region {', '.join(unknown)}; known: {', '.join(REGIONS)}")
+            wanted &= only
         folder = args.source
         if folder is None:
             folder = args.out if args.out.is_absolute() else ROOT / args.out
-            run_commands(folder)
+            run_commands(folder, only=only)
         bodies = {name: REGIONS[name].read(folder) for name in sorted(wanted)}
         changed = []
         for path, text in files.items():
