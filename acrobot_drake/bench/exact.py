@@ -277,7 +277,7 @@ def run(
         )
         log(_line(name, r, width) + f" | {r['compared']}/{len(states)} compared | methods {r['methods']}")
         r["peers"] = []
-        stride = max(1, len(states) // max(1, peer_states))
+        stride = max(1, -(-len(states) // max(1, peer_states)))  # ceil: at most peer_states states
         sub, sub_ref, sub_exact = states[::stride], u_ref[::stride], u_exact[::stride]
         for cls in peer_classes:
             p = time_peer(cls(qp), sub, sub_ref, sub_exact)
