@@ -94,7 +94,8 @@ def test_a_registered_controller_kind_runs_reports_and_is_listed(monkeypatch, sc
     # The registry line is the only change: compare's --help lists the kind,
     # a comparison runs it, and the report has its own line and no other kind's.
     monkeypatch.setitem(KINDS, "hold", _HOLD)
-    assert "hold: holds a constant torque" in compare_parser().format_help().replace("\n", " ").replace("  ", " ")
+    # argparse wraps and indents the help: compare with every run of whitespace made one space.
+    assert "hold: holds a constant torque" in " ".join(compare_parser().format_help().split())
     comparison = run_comparison(scenario=dataclasses.replace(scenario, duration=0.2, controllers=["hold"]))
     tr = comparison.trajectories["hold"]
     np.testing.assert_array_equal(tr.u, np.full(20, 0.5))
