@@ -1,6 +1,6 @@
 """Other tools' MPCs on the same QP, for ``python -m acrobot_drake.bench``.
 
-Each peer states the same problem as :class:`acrobot_drake.mpc.MpcProblem`
+Each peer states the same problem as :class:`acrobot_drake.qp.MpcProblem`
 (N steps, stage cost x^T Q x + R u^2, terminal x_N^T S x_N, |u| <= u_max, the
 discrete linear model) the way a user of that tool would write it, and is
 built once. They are optional (``pip install -e ".[bench]"``); :func:`make_peers`

@@ -1,6 +1,6 @@
 """Exact linear MPC at every state: active sets solved by a Riccati recursion, certified by the KKT conditions.
 
-The QP is the one :class:`acrobot_drake.mpc.MpcProblem` states as a MathematicalProgram (public order,
+The QP is the one :class:`acrobot_drake.qp.MpcProblem` states as a MathematicalProgram (public order,
 x in rad and rad/s, u in N*m)::
 
     minimise   sum_{k=1}^{N-1} x_k^T Q x_k + x_N^T S x_N + sum_{k=0}^{N-1} R u_k^2
@@ -16,7 +16,7 @@ optimised, no inequality) is an LQ problem with some inputs prescribed; a backwa
 free inputs solves it exactly in O(N) with 4x4 algebra, in the pre-stabilised variables v_k = u_k + K x_k
 (whose cost is x_0^T S x_0 + (R + Bd^T S Bd) sum v_k^2, so the recursion starts from zero after the last held step
 and the tail of the plan is exactly the LQR's). No dense factorisation is formed, so nothing squares cond(L_W)
-(Drake's equality-constrained QP solver, used by :class:`~acrobot_drake.mpc.ActiveSetMpcProblem`, does).
+(Drake's equality-constrained QP solver, used by :class:`~acrobot_drake.qp.ActiveSetMpcProblem`, does).
 
 **Which working set.** In order, each stage's plan returned only if the certificate below passes:
 
@@ -505,7 +505,7 @@ class ExactMpcQp:
 
     @classmethod
     def from_program(cls, problem, **kwargs) -> ExactMpcQp:
-        """Built from the arrays in an :class:`~acrobot_drake.mpc.MpcProblem`'s MathematicalProgram."""
+        """Built from the arrays in an :class:`~acrobot_drake.qp.MpcProblem`'s MathematicalProgram."""
         data = qp_arrays_from_program(problem)
         return cls(**data, **kwargs)
 
