@@ -4,6 +4,7 @@ Usage:
     python analysis/docs_tables.py                 # run the commands into results/docs/, then fill
     python analysis/docs_tables.py --from DIR      # fill from results DIR/ written earlier
     python analysis/docs_tables.py --from DIR --check   # exit 1 if a file would change
+    python analysis/docs_tables.py --from DIR --only torque2.5_table   # fill only the named regions
 
 A table in the docs sits between two marker lines::
 
@@ -19,7 +20,7 @@ and what in DIR it reads. DIR holds what those commands write:
     DIR/torque2.5/         python -m acrobot_drake.compare --torque-limit 2.5 --out DIR/torque2.5
     DIR/scenarios/table.md python -m acrobot_drake.scenarios_table --out DIR/scenarios
     DIR/bench/bench.md     python -m acrobot_drake.bench --no-sweep --no-peers --out DIR/bench
-    DIR/bench/nmpc.md      (the same run: its nmpc section)
+    DIR/bench/nmpc.md      (the same run: its nmpc section; bench.md's state-set table is its own region)
     DIR/nmpc_edge/         python -m acrobot_drake.compare --controllers lqr,mpc,nmpc --x0 0.03 0 0 0
                                --torque-limit 3 --out DIR/nmpc_edge
     DIR/nmpc_demo/         the same from --x0 0.026 0 0 0, --out DIR/nmpc_demo
@@ -75,6 +76,26 @@ def _file(relative: str) -> Callable[[Path], str]:
         if not path.is_file():
             raise DocsError(f"no {relative} in {str(folder)!r} (run the command that writes it, or omit --from)")
         return path.read_text().strip()
+
+    return read
+
+
+#: The line that opens the state-set table in bench.md (acrobot_drake/bench/exact.py's format_markdown).
+STATE_SETS_START = "State sets, N = "
+
+
+def _bench(part: str) -> Callable[[Path], str]:
+    """bench.md's main tables (``part="main"``) or its state-set table (``"state_sets"``)."""
+
+    def read(folder: Path) -> str:
+        text = _file("bench/bench.md")(folder)
+        lines = text.splitlines()
+        start = next((i for i, ln in enumerate(lines) if ln.startswith(STATE_SETS_START)), None)
+        if part == "main":
+            return text if start is None else "\n".join(lines[:start]).strip()
+        if start is None:
+            raise DocsError(f"bench/bench.md in {str(folder)!r} has no state-set table (run without --no-state-sets)")
+        return "\n".join(lines[start:]).strip()
 
     return read
 
@@ -136,8 +157,9 @@ REGIONS: dict[str, Region] = {
     "scenarios_table": Region(
         "python -m acrobot_drake.scenarios_table --out {dir}/scenarios", _file("scenarios/table.md")
     ),
-    "bench_table": Region(
-        "python -m acrobot_drake.bench --no-sweep --no-peers --out {dir}/bench", _file("bench/bench.md")
+    "bench_table": Region("python -m acrobot_drake.bench --no-sweep --no-peers --out {dir}/bench", _bench("main")),
+    "state_sets_table": Region(
+        "python -m acrobot_drake.bench --no-sweep --no-peers --out {dir}/bench", _bench("state_sets")
     ),
     "nmpc_bench_table": Region(
         "python -m acrobot_drake.bench --no-sweep --no-peers --out {dir}/bench", _file("bench/nmpc.md")
@@ -194,18 +216,21 @@ def regions_of(text: str, *, where: str = "") -> list[tuple[str, int, int]]:
 
 
 def fill(text: str, bodies: dict[str, str], *, where: str = "") -> str:
-    """``text`` with every marked region's body replaced by ``bodies[name]``."""
+    """``text`` with every marked region's body replaced by ``bodies[name]`` (regions not in it are kept)."""
     lines = text.splitlines()
     for name, begin, end in reversed(regions_of(text, where=where)):
-        lines[begin + 1 : end] = bodies[name].splitlines()
+        if name in bodies:
+            lines[begin + 1 : end] = bodies[name].splitlines()
     return "\n".join(lines) + ("\n" if text.endswith("\n") else "")
 
 
-def run_commands(folder: Path) -> None:
-    """Runs every command of :data:`REGIONS` once (the two scenario-table regions share one run)."""
+def run_commands(folder: Path, only: set[str] | None = None) -> None:
+    """Runs every command of :data:`REGIONS` (or of the ``only`` ones) once (regions of one run share it)."""
     folder.mkdir(parents=True, exist_ok=True)
     done = set()
-    for region in REGIONS.values():
+    for name, region in REGIONS.items():
+        if only is not None and name not in only:
+            continue
         command = region.command.format(dir=folder)
         if command in done:
             continue
@@ -227,14 +252,24 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--from", dest="source", type=Path, metavar="DIR", help="results written earlier (no runs)")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR", help=f"where runs go ({DEFAULT_OUT})")
     parser.add_argument("--check", action="store_true", help="change nothing; exit 1 if a file would change")
+    parser.add_argument(
+        "--only", metavar="NAMES", help="comma-separated region names: fill (and, without --from, measure) only these"
+    )
     args = parser.parse_args(argv)
     try:
         files = {path: path.read_text() for path in doc_files()}
         wanted = {name for path, text in files.items() for name, _, _ in regions_of(text, where=str(path))}
+        only = None
+        if args.only is not None:
+            only = {n.strip() for n in args.only.split(",") if n.strip()}
+            unknown = sorted(only - set(REGIONS))
+            if unknown:
+                raise DocsError(f"--only: unknown region {', '.join(unknown)}; known: {', '.join(REGIONS)}")
+            wanted &= only
         folder = args.source
         if folder is None:
             folder = args.out if args.out.is_absolute() else ROOT / args.out
-            run_commands(folder)
+            run_commands(folder, only=only)
         bodies = {name: REGIONS[name].read(folder) for name in sorted(wanted)}
         changed = []
         for path, text in files.items():
