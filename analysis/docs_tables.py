@@ -25,6 +25,7 @@ and what in DIR it reads. DIR holds what those commands write:
                                --torque-limit 3 --out DIR/nmpc_edge
     DIR/nmpc_demo/         the same from --x0 0.026 0 0 0, --out DIR/nmpc_demo
     DIR/paper_weights.md   python -m acrobot_drake.paper_weights   (its stdout)
+    DIR/sweep/summary.md   python -m acrobot_drake.sweep --out DIR/sweep
 
 The compare folders are turned into Markdown by ``analysis/reproduction_table.py``
 (from their metrics.json and scenario.yaml). Without ``--from`` every command
@@ -100,6 +101,15 @@ def _bench(part: str) -> Callable[[Path], str]:
     return read
 
 
+def _sweep_table(folder: Path) -> str:
+    """The area table and the certified set's paragraph of the default sweep's summary.md."""
+    text = _file("sweep/summary.md")(folder)
+    lines = text.splitlines()
+    table = [ln for ln in lines if ln.startswith("|")]
+    certified = [ln for ln in lines if ln.startswith("Clipped LQR at")]
+    return "\n".join(table + ([""] + certified if certified else []))
+
+
 def _reproduction(relative: str) -> Callable[[Path], str]:
     def read(folder: Path) -> str:
         import reproduction_table
@@ -169,6 +179,7 @@ REGIONS: dict[str, Region] = {
         "--out {dir}/nmpc_edge",
         _reproduction("nmpc_edge"),
     ),
+    "sweep_summary": Region("python -m acrobot_drake.sweep --out {dir}/sweep", _sweep_table),
     "nmpc_demo_table": Region(
         "python -m acrobot_drake.compare --controllers lqr,mpc,nmpc --x0 0.026 0 0 0 --torque-limit 3 "
         "--out {dir}/nmpc_demo",
