@@ -18,12 +18,12 @@ to :data:`KINDS`, and a test (docs/architecture.md walks through it).
 import typing
 
 from acrobot_drake.checks import ScenarioError
-from acrobot_drake.controllers import lqr, mpc, mpc_paper, nmpc, passive
+from acrobot_drake.controllers import lqr, mpc, mpc_paper, nmpc, passive, swingup
 from acrobot_drake.controllers.base import ControllerKind, DiscreteController, Step
 
 #: Every controller kind, by name, in the order --help lists them.
 KINDS: dict[str, ControllerKind] = {
-    kind.name: kind for kind in (lqr.KIND, mpc.KIND, mpc_paper.KIND, nmpc.KIND, passive.KIND)
+    kind.name: kind for kind in (lqr.KIND, mpc.KIND, mpc_paper.KIND, nmpc.KIND, passive.KIND, swingup.KIND)
 }
 
 #: The type of a scenario's ``controller_configs`` values: any kind's config

@@ -27,6 +27,12 @@ Definitions (public state, SI units):
   completed, and ``success`` is true only for ``balanced``.
 - ``torque_limit_fraction``: the fraction of steps whose applied |u| is at the
   torque limit (within 1e-6 relative); 0 without a limit.
+- ``first_mode_change_s``, ``mode_changes`` (only for a controller that logs a
+  ``mode`` signal, e.g. ``swingup``): the first logged t_k whose mode differs
+  from 0, the mode every controller's discrete state starts in (None if it never
+  does), and the number of steps at which the mode changed (a change at step 0
+  counts). For ``swingup`` that is the swing-up time, the first entry into the
+  hand-off set.
 - ``estimation_rms[s]`` (only when a Kalman filter ran): sqrt(mean_k (x_k -
   x̂_k)^2) per state, angle differences wrapped, rad and rad/s.
 """
@@ -88,6 +94,17 @@ def torque_limit_fraction(u: np.ndarray, torque_limit: float) -> float:
     return float(np.mean(np.abs(u) >= torque_limit * (1.0 - 1e-6)))
 
 
+def mode_metrics(trajectory: Trajectory) -> dict:
+    """``first_mode_change_s`` and ``mode_changes`` of a trajectory with a ``mode`` signal (module docstring)."""
+    mode = np.asarray(trajectory.signals["mode"], dtype=float).reshape(-1)
+    changed = np.flatnonzero(mode != 0.0)
+    steps = np.concatenate([[0.0], mode])
+    return {
+        "first_mode_change_s": float(trajectory.t[changed[0]]) if changed.size else None,
+        "mode_changes": int(np.count_nonzero(np.diff(steps))),
+    }
+
+
 def compute_metrics(
     trajectory: Trajectory,
     *,
@@ -122,6 +139,8 @@ def compute_metrics(
         "stop_reason": trajectory.stop_reason,
         "torque_limit_fraction": torque_limit_fraction(u, torque_limit),
     }
+    if "mode" in trajectory.signals:
+        metrics.update(mode_metrics(trajectory))
     if trajectory.x_hat is not None:
         error = wrap_angles(x - trajectory.x_hat)
         metrics["estimation_rms"] = {

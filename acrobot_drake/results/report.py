@@ -52,6 +52,13 @@ def _fmt(value) -> str:
     return str(value)
 
 
+def _mode_change_text(value) -> str:
+    """A mode-change time (s) to 2 decimals, ``never`` for None, ``-`` for a controller without modes."""
+    if value == "-":
+        return value
+    return "never" if value is None else f"{value:.2f}"
+
+
 def format_report(comparison) -> str:
     """The comparison table, next to the paper's reported numbers, as text."""
     sc, design = comparison.scenario, comparison.design
@@ -98,6 +105,17 @@ def format_report(comparison) -> str:
             *[_balanced_text(comparison.metrics[n]) for n in names],
         ]
     )
+    if any("first_mode_change_s" in comparison.metrics[n] for n in names):
+        # A controller with modes (swingup: its swing-up time, the first entry into the hand-off set).
+        rows.append(
+            [
+                "first mode change (s)",
+                "-",
+                "-",
+                *[_mode_change_text(comparison.metrics[n].get("first_mode_change_s", "-")) for n in names],
+            ]
+        )
+        rows.append(["mode changes", "-", "-", *[str(comparison.metrics[n].get("mode_changes", "-")) for n in names]])
     if any("estimation_rms" in comparison.metrics[n] for n in names):
         for state, unit in zip(PUBLIC_STATE_NAMES, PUBLIC_STATE_UNITS, strict=True):
             rows.append(

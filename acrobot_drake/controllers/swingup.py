@@ -1,0 +1,273 @@
+"""``swingup``: swing-up from hanging, handed off to a balancing controller only inside a proven set.
+
+One system with the usual ports (:class:`~acrobot_drake.controllers.base.DiscreteController`).
+At every sample t_k, with x_k the (wrapped) public state it receives and mode_k in {0, 1}
+(0 swing-up, 1 balance; a fresh Context starts at 0):
+
+    mode 0 and x_k^T S x_k <= rho                 -> mode 1 (the hand-off)
+    mode 1 and x_k^T S x_k >  exit_factor * rho   -> mode 0 (the exit rule)
+    mode 0: u = the swing-up law (:class:`acrobot_drake.swingup.SpongSwingUp`, energy shaping
+            with collocated PFL on the URDF's parameters, the config's gains, clipped to the
+            scenario's torque limit)
+    mode 1: u = the target's law (``lqr``: clip(-K x); ``mpc``: the MPC QP's first input)
+
+The mode is discrete state, held and logged as the signal ``mode`` (CSV column ``mode``):
+row k is the mode in which u_k was computed.
+
+**The hand-off set** Omega = {x : x^T S x <= rho} is the SOS certificate of the clipped LQR
+(:func:`acrobot_drake.roa.certify`, candidate ``dare``: P = S, the DARE solution of the
+scenario's design) at the scenario's torque limit, computed once when the controller is built
+(SCS, seconds; memoised in-process), never per step. rho = min(rho_sos, rho_limit), where
+rho_limit = limit^2 / (K S^-1 K^T) is the largest level on which |K x| <= limit.
+
+- ``lqr``: inside Omega the clipped LQR never saturates, so it is the linear loop
+  u = -K x whose Lyapunov function V = x^T S x the SOS programme certifies to decrease on
+  {V < rho_sos}: Omega is invariant for the clipped LQR at this limit.
+- ``mpc``: the same set, by this argument. The MPC (the scenario's ``mpc`` kind defaults:
+  :class:`~acrobot_drake.controllers.mpc.MpcConfig`'s horizon N, terminal cost ``dare``, the
+  exact active-set formulation) minimises
+  J(U) = sum_{k<N} (x_k^T Q x_k + R u_k^2) + x_N^T S x_N over the linear model
+  x_{k+1} = Ad x_k + Bd u_k subject to |u_k| <= limit. (1) Without the constraint its unique
+  minimiser is the LQR plan u_k = -K x_k, x_{k+1} = (Ad - Bd K) x_k: with v_k = u_k + K x_k the
+  DARE gives J = x_0^T S x_0 + (R + Bd^T S Bd) sum v_k^2 for every U (completing the square),
+  minimal exactly at v = 0. (2) Along that plan the DARE, S = Q + K^T R K + (Ad - Bd K)^T S
+  (Ad - Bd K), gives x_{k+1}^T S x_{k+1} = x_k^T S x_k - x_k^T (Q + K^T R K) x_k <= x_k^T S x_k:
+  every planned state of a plan starting in Omega stays in Omega. (3) On Omega,
+  |K x| <= sqrt(rho K S^-1 K^T) <= sqrt(rho_limit K S^-1 K^T) = limit, so every planned input
+  satisfies the constraint. (4) A minimiser of the unconstrained problem that is feasible is the
+  constrained problem's minimiser, unique since J is strictly convex in U (R > 0). So at every
+  x in Omega the MPC applies u = -K x, the same torque as the clipped LQR, whatever N. Two
+  feedback laws equal on Omega give the same closed-loop trajectory for as long as it stays in
+  Omega, and the clipped LQR's stays (above): Omega is invariant for the MPC too, with the same
+  caveats as the LQR's certificate (a degree-3 Taylor model of the dynamics, and the continuous
+  loop u = -K x(t) where the project's loop holds u for dt: validated by simulation,
+  :func:`acrobot_drake.roa.validate_boundary`, not certified). The active-set solve returns
+  only a KKT-certified optimum, so the applied input is that optimum (on Omega: its working set
+  is empty, the first input -K x); a failed solve applies the clipped LQR and raises
+  ``fallback``. The MPC's working set is discrete state (reset to empty on every swing-up step,
+  so each hand-off starts cold).
+- ``nmpc`` is refused: no set is proven invariant for it (its prediction model is the nonlinear
+  RK4 model and its terminal weight the DARE of that model at step h, so the argument above does
+  not carry over).
+
+**The exit rule is not certified.** Balance mode is left for swing-up only once x^T S x exceeds
+``exit_factor * rho`` (hysteresis, so a sampled step just across the boundary of Omega does not
+chatter). Between rho and exit_factor * rho the target's law runs outside any proven set; it
+may or may not recover there, and from beyond exit_factor * rho the swing-up law takes over again
+(nothing proves that it swings up again either). Undisturbed, a state handed off inside Omega
+stays in it, so the exit rule matters only under disturbances, noise or model error.
+
+With encoders and the Kalman filter, the controller's x is the estimate, so the hand-off is
+inside Omega for the estimate, not necessarily for the true state (the filter is designed at
+the upright: far from it the estimate is not trustworthy; docs/swingup.md).
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+
+from acrobot_drake.checks import ScenarioError, check_choice, check_positive
+from acrobot_drake.controllers.base import ControllerKind, DiscreteController, Step
+from acrobot_drake.controllers.mpc import MpcConfig
+from acrobot_drake.design import Design
+from acrobot_drake.qp import make_mpc_problem
+from acrobot_drake.swingup.law import SpongSwingUp, SwingUpGains
+from acrobot_drake.swingup.search import SHIPPED_GAINS
+
+#: Balancing controllers the swing-up hands off to (each with a set proven invariant for it).
+TARGETS: tuple[str, ...] = ("lqr", "mpc")
+#: Modes, the values of the logged ``mode`` signal.
+SWING_UP, BALANCE = 0.0, 1.0
+
+
+@dataclasses.dataclass
+class SwingUpConfig:
+    """The swing-up law's gains (defaults: the shipped gains, searched at 5 N*m), the balancing
+    controller it hands off to and the exit rule. Q, R, dt and the torque limit are the scenario's.
+
+    Attributes:
+        energy_gain: k_e, N*m per (J * rad/s) of E~ * q2dot (energy pumping through the torque).
+        energy_sine_gain: k_s, rad/s^2 per J of E~ * sin q1 (energy regulation through the elbow).
+        energy_sine_limit: a_max, rad/s^2, the clip of k_s E~ sin q1 (``.inf``: none).
+        kp: PFL stiffness, 1/s^2 (desired q2ddot per rad of q2).
+        kd: PFL damping, 1/s (desired q2ddot per rad/s of q2dot).
+        target: the balancing controller, ``lqr`` (clipped LQR) or ``mpc`` (the MPC kind's
+            defaults), run inside the hand-off set {x^T S x <= rho}.
+        exit_factor: back to swing-up once x^T S x > exit_factor * rho (dimensionless, >= 1,
+            ``.inf``: never); not certified.
+    """
+
+    energy_gain: float = SHIPPED_GAINS.energy_gain
+    energy_sine_gain: float = SHIPPED_GAINS.energy_sine_gain
+    energy_sine_limit: float = SHIPPED_GAINS.energy_sine_limit
+    kp: float = SHIPPED_GAINS.kp
+    kd: float = SHIPPED_GAINS.kd
+    target: str = "lqr"
+    exit_factor: float = 4.0
+
+    def gains(self, torque_limit: float) -> SwingUpGains:
+        """The law's gains at a torque limit (N*m)."""
+        return SwingUpGains(
+            energy_gain=self.energy_gain,
+            energy_sine_gain=self.energy_sine_gain,
+            energy_sine_limit=self.energy_sine_limit,
+            kp=self.kp,
+            kd=self.kd,
+            torque_limit=torque_limit,
+        )
+
+
+class SwingUpController(DiscreteController):
+    """Swing-up law until the state is in the hand-off set, then the target's law (module docstring).
+
+    Ports as every :class:`~acrobot_drake.controllers.base.DiscreteController`, plus the output
+    ``mode`` (1): 0 swing-up, 1 balance, of the last update.
+    State besides the held outputs: the mode (1), and for ``mpc`` the working set of the last
+    solve (N,), signs in {-1, 0, +1}.
+    """
+
+    logged_outputs = (("mode", ("mode",)),)
+
+    def __init__(self, *, design: Design, dt: float, law: SpongSwingUp, P, rho: float, target: str, exit_factor: float):
+        """
+        Args:
+            design: the scenario's linear model, DLQR and torque limit (the target's law).
+            dt: control period, s.
+            law: the swing-up law (its gains' torque limit is the scenario's).
+            P: (4, 4) the hand-off set's form (S). rho: its level.
+            target: ``lqr`` or ``mpc``. exit_factor: as :class:`SwingUpConfig`.
+        """
+        super().__init__(dt=dt)
+        if target not in TARGETS:
+            raise ValueError(f"target must be one of {', '.join(TARGETS)}, got {target!r}")
+        self._design, self._law, self._target = design, law, target
+        self._P, self._rho, self._exit = np.asarray(P, dtype=float), float(rho), float(exit_factor)
+        self._mode_index = self.DeclareDiscreteState(1)
+        self.DeclareStateOutputPort("mode", self._mode_index)
+        self._problem = None
+        if target == "mpc":
+            defaults = MpcConfig()
+            self._problem = make_mpc_problem(
+                design=design,
+                horizon=defaults.horizon,
+                terminal_cost=defaults.terminal_cost,
+                solver=defaults.solver,
+                formulation=defaults.formulation,
+            )
+            self._working_index = self.DeclareDiscreteState(self._problem.horizon)
+        self.solves_optimisation = target == "mpc"
+
+    @property
+    def hand_off_set(self) -> tuple[np.ndarray, float]:
+        """(P (4, 4), rho): the set {x^T P x <= rho} inside which the target takes over."""
+        return self._P.copy(), self._rho
+
+    def level(self, x: np.ndarray) -> float:
+        """x^T P x at a public state x (4,), angles wrapped."""
+        x = np.array(x, dtype=float)
+        for i in (0, 2):
+            x[i] -= 2.0 * math.pi * round(x[i] / (2.0 * math.pi))
+        return float(x @ self._P @ x)
+
+    def next_mode(self, mode: float, x: np.ndarray) -> float:
+        """The mode at a sample, from the previous mode and the state (the module's rule)."""
+        level = self.level(x)
+        if mode == SWING_UP and level <= self._rho:
+            return BALANCE
+        if mode == BALANCE and level > self._exit * self._rho:
+            return SWING_UP
+        return mode
+
+    def _compute(self, context, x, discrete_state) -> Step:
+        mode = self.next_mode(context.get_discrete_state(self._mode_index).GetAtIndex(0), x)
+        discrete_state.get_mutable_vector(self._mode_index).SetAtIndex(0, mode)
+        if mode == SWING_UP:
+            if self._problem is not None:
+                discrete_state.get_mutable_vector(self._working_index).SetFromVector(np.zeros(self._problem.horizon))
+            return Step(self._law.torque(x))
+        if self._problem is None:
+            return Step(self._design.saturated_lqr(x))
+        signs = context.get_discrete_state(self._working_index).get_value()
+        U = self._problem.solve(x, {int(i): float(signs[i]) for i in np.flatnonzero(signs)})
+        stored = np.zeros(self._problem.horizon)
+        for i, s in self._problem.last_working.items():
+            stored[i] = s
+        discrete_state.get_mutable_vector(self._working_index).SetFromVector(stored)
+        if U is None:
+            return Step(self._design.saturated_lqr(x), fallback=True)
+        limit = self._design.torque_limit
+        return Step(float(np.clip(U[0], -limit, limit)))
+
+
+def hand_off_certificate(scenario):
+    """The certificate whose set the swing-up hands off in (the clipped LQR's, candidate ``dare``)."""
+    from acrobot_drake.roa import certify
+
+    return certify(scenario, candidate="dare")
+
+
+def _build(config: SwingUpConfig, *, design: Design, scenario) -> SwingUpController:
+    from acrobot_drake.swingup.energy import model_from_urdf
+
+    certificate = hand_off_certificate(scenario)
+    if not np.allclose(certificate.K_array, np.asarray(design.K).ravel(), rtol=1e-9, atol=1e-12):
+        raise ValueError("the certificate's LQR gain differs from the scenario design's; the set would not be its")
+    return SwingUpController(
+        design=design,
+        dt=scenario.dt,
+        law=SpongSwingUp(model=model_from_urdf(), gains=config.gains(float(scenario.torque_limit))),
+        P=certificate.P_array,
+        rho=certificate.rho,
+        target=config.target,
+        exit_factor=config.exit_factor,
+    )
+
+
+def _validate(config: SwingUpConfig, *, scenario, label: str) -> None:
+    for name in ("energy_gain", "energy_sine_gain", "kp", "kd"):
+        check_positive(getattr(config, name), f"{label}.{name}", allow_zero=True)
+    check_positive(config.energy_sine_limit, f"{label}.energy_sine_limit", allow_inf=True)
+    if config.target == "nmpc":
+        raise ScenarioError(
+            f"{label}.target 'nmpc' is refused: no set is proven invariant for the NMPC at a torque limit "
+            f"(the swing-up hands off only inside one); choose one of {', '.join(TARGETS)}"
+        )
+    check_choice(config.target, f"{label}.target", TARGETS)
+    check_positive(config.exit_factor, f"{label}.exit_factor", allow_inf=True)
+    if config.exit_factor < 1.0:
+        raise ScenarioError(
+            f"{label}.exit_factor must be >= 1 (the hand-off set lies inside), got {config.exit_factor!r}"
+        )
+
+
+def _describe(config: SwingUpConfig, *, design: Design, scenario) -> str:
+    certificate = hand_off_certificate(scenario)
+    source = "its torque-limit level" if certificate.limit_binds else "the SOS level"
+    target = "clipped LQR" if config.target == "lqr" else f"MPC (horizon {MpcConfig().horizon}, active set)"
+    return (
+        f"energy shaping + collocated PFL (k_e {config.energy_gain:g}, k_s {config.energy_sine_gain:g}, "
+        f"a_max {config.energy_sine_limit:g}, kp {config.kp:g}, kd {config.kd:g}) until x'Sx <= "
+        f"{certificate.rho:.4g} (the clipped LQR's SOS certificate, {source}), then {target}; back to swing-up "
+        f"beyond {config.exit_factor:g} x that level (not certified). Logs mode (0 swing-up, 1 balance)."
+    )
+
+
+def _memory_bytes(config: SwingUpConfig, *, scenario) -> float:
+    # The MPC target's active-set L (N, N) and F (N, 4), 8 bytes a float.
+    N = MpcConfig().horizon
+    return 8.0 * (N * N + 4 * N) if config.target == "mpc" else 0.0
+
+
+KIND = ControllerKind(
+    name="swingup",
+    config=SwingUpConfig,
+    build=_build,
+    description="swing-up from hanging (energy shaping + collocated PFL), handed off to lqr or mpc only inside "
+    "the clipped LQR's SOS-certified set (invariant for both); mode logged",
+    validate=_validate,
+    describe=_describe,
+    color="goldenrod",
+    linestyle="-",
+    memory_bytes=_memory_bytes,
+)
