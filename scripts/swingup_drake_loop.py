@@ -1,18 +1,17 @@
 """Swing-up from hanging with hand-off to clipped LQR, in the project's Drake closed loop.
 
-A SCRIPT, not the package's controller (the lead builds the real combined
-controller as a plug-in): :class:`SwingUpThenLqr` is a ``DiscreteController``
-that applies :class:`acrobot_drake.swingup.SpongSwingUp` until the sampled,
-wrapped state is inside the SOS-certified set {x^T S x <= rho}
-(:func:`acrobot_drake.roa.certify`), then the clipped LQR; it hands back to the
-swing-up law only beyond exit_factor * rho. The mode is discrete state.
+Runs the package's ``swingup`` controller kind (:mod:`acrobot_drake.controllers.swingup`,
+target ``lqr``): the swing-up law until the sampled, wrapped state is inside the
+SOS-certified set {x^T S x <= rho} (:func:`acrobot_drake.roa.certify`), then the clipped
+LQR, back to swing-up only beyond exit_factor * rho; the mode is its logged signal.
 
     PYTHONPATH=$PWD python scripts/swingup_drake_loop.py [--starts 20] [--duration 30] [--seed 2026]
 
 runs ``--starts`` seeded perturbed starts (``acrobot_drake.swingup.search.perturbed_starts``)
-plus the exact hanging state at 5 N*m with the shipped gains, and prints, per
-run, the swing-up time (first entry into the certified set), peak |u| and
-whether it ended balanced (``acrobot_drake.metrics.balanced``).
+plus the exact hanging state at 5 N*m with the shipped gains, and prints, per run, the
+swing-up time (first entry into the certified set), peak |u| and whether it ended balanced
+(``acrobot_drake.results.metrics.balanced``). ``python -m acrobot_drake.swingup.montecarlo``
+does the same for every instance of a scenario with one built diagram each, and summarises.
 """
 
 from __future__ import annotations
@@ -24,74 +23,49 @@ import time
 
 import numpy as np
 
-from acrobot_drake.controllers import DiscreteController, Step
-from acrobot_drake.design import design_for
+from acrobot_drake.comparison import prepare
+from acrobot_drake.controllers.swingup import SwingUpConfig
 from acrobot_drake.loop import simulate
 from acrobot_drake.results.metrics import balanced
 from acrobot_drake.roa import certify
-from acrobot_drake.scenario import Scenario
-from acrobot_drake.swingup import SpongSwingUp, SwingUpGains, model_from_urdf
+from acrobot_drake.scenario import load_scenario
+from acrobot_drake.swingup import SwingUpGains
 from acrobot_drake.swingup.search import SHIPPED_GAINS, STARTS_SEED, HandOff, perturbed_starts
 
 
-class SwingUpThenLqr(DiscreteController):
-    """Swing-up law until the certified set, then clipped LQR (mode held as discrete state: 0 swing, 1 balance)."""
-
-    def __init__(self, *, design, dt, law: SpongSwingUp, handoff: HandOff):
-        super().__init__(dt=dt)
-        self._law = law
-        self._handoff = handoff
-        self._mode_index = self.DeclareDiscreteState(1)
-        self.DeclareStateOutputPort("mode", self._mode_index)
-
-    def _compute(self, context, x, discrete_state):
-        mode = context.get_discrete_state(self._mode_index).GetAtIndex(0)
-        level = self._handoff.level(x)
-        if mode == 0.0 and level <= self._handoff.rho:
-            mode = 1.0
-        elif mode == 1.0 and level > self._handoff.exit_factor * self._handoff.rho:
-            mode = 0.0
-        discrete_state.get_mutable_vector(self._mode_index).SetAtIndex(0, mode)
-        if mode == 1.0:
-            limit = self._handoff.torque_limit
-            return Step(float(np.clip(-self._handoff.K @ x, -limit, limit)))
-        return Step(self._law.torque(x))
+def modes_of(trajectory, handoff: HandOff | None = None) -> np.ndarray:
+    """The controller's logged mode at each step (0 swing-up, 1 balance), as ints."""
+    return np.asarray(trajectory.signals["mode"]).astype(int)
 
 
-def modes_of(trajectory, handoff: HandOff) -> np.ndarray:
-    """The controller's mode at each logged step, recomputed from the logged states by the same rule."""
-    mode, modes = 0, []
-    for x in trajectory.x:
-        level = handoff.level(x)
-        if mode == 0 and level <= handoff.rho:
-            mode = 1
-        elif mode == 1 and level > handoff.exit_factor * handoff.rho:
-            mode = 0
-        modes.append(mode)
-    return np.array(modes)
-
-
-def swing_up_scenario(x0, *, duration: float = 30.0, torque_limit: float = 5.0) -> Scenario:
-    return Scenario(
-        name="swing-up",
-        description="swing-up from hanging, hand-off to clipped LQR inside the SOS-certified set",
+def swing_up_scenario(x0, *, duration: float = 30.0, torque_limit: float = 5.0, gains: SwingUpGains = SHIPPED_GAINS):
+    """The shipped swing-up scenario from x0, one instance ``swingup_lqr`` with these gains."""
+    config = SwingUpConfig(
+        energy_gain=gains.energy_gain,
+        energy_sine_gain=gains.energy_sine_gain,
+        energy_sine_limit=gains.energy_sine_limit,
+        kp=gains.kp,
+        kd=gains.kd,
+        target="lqr",
+    )
+    return dataclasses.replace(
+        load_scenario("swing-up"),
         x0=[float(v) for v in x0],
         duration=duration,
         torque_limit=torque_limit,
-        controllers=["lqr"],
+        controllers=["swingup_lqr"],
+        controller_configs={"swingup_lqr": config},
     )
 
 
 def run(x0, *, gains=SHIPPED_GAINS, duration: float = 30.0):
-    """One run in the project's loop. Returns (scenario, handoff, law, trajectory)."""
-    scenario = swing_up_scenario(x0, duration=duration, torque_limit=gains.torque_limit)
-    design = design_for(scenario)
+    """One run in the project's loop. Returns (scenario, handoff, the swingup controller, trajectory)."""
+    scenario = swing_up_scenario(x0, duration=duration, torque_limit=gains.torque_limit, gains=gains)
+    scenario, design, controllers = prepare(scenario)
+    controller = controllers["swingup_lqr"]
     certificate = certify(scenario)
     handoff = HandOff(K=design.K[0], P=certificate.P_array, rho=certificate.rho, torque_limit=gains.torque_limit)
-    law = SpongSwingUp(model=model_from_urdf(), gains=gains)
-    controller = SwingUpThenLqr(design=design, dt=scenario.dt, law=law, handoff=handoff)
-    controller.set_name("swingup_then_lqr")
-    return scenario, handoff, law, simulate(scenario=scenario, controller=controller)
+    return scenario, handoff, controller, simulate(scenario=scenario, controller=controller)
 
 
 def main(argv=None) -> int:
