@@ -140,3 +140,19 @@ def test_the_torque_limit_is_never_exceeded(swing_up, name):
     assert np.abs(u).max() <= LIMIT  # exactly: the law clips, and the loop's Saturation too
     assert np.abs(u).max() == LIMIT  # the swing-up does use the whole limit: the check is not vacuous
     assert swing_up.metrics[name]["max_abs_u"] == np.abs(u).max()
+
+
+@pytest.mark.parametrize(
+    ("args", "named"),
+    [
+        (["--starts", "0"], "--starts"),
+        (["--std", "-1"], "--std"),
+        (["--scenario-text", "{controllers: [nope]}"], "nope"),
+    ],
+)
+def test_montecarlo_refuses_bad_input_with_one_line_naming_it(args, named, capsys):
+    from acrobot_drake.swingup.montecarlo import main
+
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and named in err[0]
