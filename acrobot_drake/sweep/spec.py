@@ -63,11 +63,11 @@ class GridSlice:
     axes: list[str] = dataclasses.field(default_factory=lambda: ["q1", "q2"])
     # The default: the (q1, q2) slice at zero speed, sheared along the band
     # q2 ~ -2.3 q1 where clipped LQR balances at 3 N*m (it reaches |q1| ~ 0.2 rad
-    # and is ~0.1 rad wide in q2 + 2.3 q1). Coarse (0.04 x 0.02 rad cells),
-    # because today a fallen MPC run costs ~100x a balanced one (no early stop).
-    min: list[float] = dataclasses.field(default_factory=lambda: [-0.2, -0.06])
-    max: list[float] = dataclasses.field(default_factory=lambda: [0.2, 0.06])
-    num: list[int] = dataclasses.field(default_factory=lambda: [11, 7])
+    # and is ~0.1 rad wide in q2 + 2.3 q1; the NMPC's band is wider and longer),
+    # in cells of 0.025 x 0.02 rad.
+    min: list[float] = dataclasses.field(default_factory=lambda: [-0.25, -0.08])
+    max: list[float] = dataclasses.field(default_factory=lambda: [0.25, 0.08])
+    num: list[int] = dataclasses.field(default_factory=lambda: [21, 9])
     at: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0])
     shear: float = -2.3
 
@@ -229,13 +229,16 @@ class SweepSpec:
             set proven invariant for its controller and limit, where the
             controller's kind has one (``early_stop`` of the scenario; a test
             shows it changes no label).
+        stop_inside_proven_sets: use those sets (for runs whose loop is the
+            one they are proven for: the true state fed back, no delay, no
+            disturbance, the nominal plant); false runs until lost or the end.
     """
 
     name: str = "roa-3nm"
-    description: str = "ROA of clipped LQR and the MPC at 3 N*m on the (q1, q2) slice at zero speed"
+    description: str = "ROA of every balancing controller at 3 N*m on the (q1, q2) slice at zero speed"
     base: str = "torque-limited"
     duration: float = 5.0
-    controllers: list[str] = dataclasses.field(default_factory=lambda: ["lqr", "mpc"])
+    controllers: list[str] = dataclasses.field(default_factory=lambda: ["lqr", "mpc", "mpc_paper", "nmpc"])
     torque_limits: list[float] = dataclasses.field(default_factory=lambda: [3.0])
     grids: list[GridSlice] = dataclasses.field(default_factory=lambda: [GridSlice()])
     rays: list[RaySet] = dataclasses.field(default_factory=list)
@@ -243,6 +246,7 @@ class SweepSpec:
     robustness: list[RobustnessAxis] = dataclasses.field(default_factory=list)
     estimate_from_x0: bool = True
     lost_angle: float = 1.0
+    stop_inside_proven_sets: bool = True
 
 
 def load_spec(path: str | Path | None) -> SweepSpec:
@@ -385,6 +389,8 @@ def validate_spec(spec: SweepSpec) -> Scenario:
     _number(spec.duration, "duration (s)", positive=True)
     if isinstance(spec.lost_angle, bool) or not isinstance(spec.lost_angle, (int, float)) or not spec.lost_angle > 0:
         raise SpecError(f"lost_angle (rad) must be > 0 (.inf for never), got {spec.lost_angle!r}")
+    if not isinstance(spec.stop_inside_proven_sets, bool):
+        raise SpecError(f"stop_inside_proven_sets must be true or false, got {spec.stop_inside_proven_sets!r}")
     if not isinstance(spec.estimate_from_x0, bool):
         raise SpecError(f"estimate_from_x0 must be true or false, got {spec.estimate_from_x0!r}")
     if not spec.controllers:
