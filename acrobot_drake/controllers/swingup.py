@@ -14,10 +14,11 @@ At every sample t_k, with x_k the (wrapped) public state it receives and mode_k 
 The mode is discrete state, held and logged as the signal ``mode`` (CSV column ``mode``):
 row k is the mode in which u_k was computed.
 
-**The hand-off set** Omega = {x : x^T S x <= rho} is the SOS certificate of the clipped LQR
-(:func:`acrobot_drake.roa.certify`, candidate ``dare``: P = S, the DARE solution of the
-scenario's design) at the scenario's torque limit, computed once when the controller is built
-(SCS, seconds; memoised in-process), never per step. rho = min(rho_sos, rho_limit), where
+**The hand-off set** Omega = {x : x^T S x <= rho} is the set the target kind states as proven
+invariant for it (``ControllerKind.invariant_set``): for both targets the SOS certificate of the
+clipped LQR (:func:`acrobot_drake.roa.certify`, candidate ``dare``: P = S, the DARE solution of
+the scenario's design) at the scenario's torque limit, computed once when the controller is
+built (SCS, seconds; memoised in-process), never per step. rho = min(rho_sos, rho_limit), where
 rho_limit = limit^2 / (K S^-1 K^T) is the largest level on which |K x| <= limit.
 
 - ``lqr``: inside Omega the clipped LQR never saturates, so it is the linear loop
@@ -25,7 +26,7 @@ rho_limit = limit^2 / (K S^-1 K^T) is the largest level on which |K x| <= limit.
   {V < rho_sos}: Omega is invariant for the clipped LQR at this limit.
 - ``mpc``: the same set, by this argument. The MPC (the scenario's ``mpc`` kind defaults:
   :class:`~acrobot_drake.controllers.mpc.MpcConfig`'s horizon N, terminal cost ``dare``, the
-  exact active-set formulation) minimises
+  ``exact`` formulation, whose plans are certified by the QP's KKT conditions) minimises
   J(U) = sum_{k<N} (x_k^T Q x_k + R u_k^2) + x_N^T S x_N over the linear model
   x_{k+1} = Ad x_k + Bd u_k subject to |u_k| <= limit. (1) Without the constraint its unique
   minimiser is the LQR plan u_k = -K x_k, x_{k+1} = (Ad - Bd K) x_k: with v_k = u_k + K x_k the
@@ -41,14 +42,17 @@ rho_limit = limit^2 / (K S^-1 K^T) is the largest level on which |K x| <= limit.
   Omega, and the clipped LQR's stays (above): Omega is invariant for the MPC too, with the same
   caveats as the LQR's certificate (a degree-3 Taylor model of the dynamics, and the continuous
   loop u = -K x(t) where the project's loop holds u for dt: validated by simulation,
-  :func:`acrobot_drake.roa.validate_boundary`, not certified). The active-set solve returns
-  only a KKT-certified optimum, so the applied input is that optimum (on Omega: its working set
-  is empty, the first input -K x); a failed solve applies the clipped LQR and raises
-  ``fallback``. The MPC's working set is discrete state (reset to empty on every swing-up step,
-  so each hand-off starts cold).
-- ``nmpc`` is refused: no set is proven invariant for it (its prediction model is the nonlinear
-  RK4 model and its terminal weight the DARE of that model at step h, so the argument above does
-  not carry over).
+  :func:`acrobot_drake.roa.validate_boundary`, not certified). The exact solve applies only a
+  KKT-certified optimum (on Omega: its working set is empty, the first input -K x); a solve
+  without a certificate applies the clipped LQR and raises ``fallback``. The MPC's working set
+  is discrete state (reset to empty on every swing-up step, so each hand-off starts cold).
+- ``nmpc`` is refused: no set is proven invariant for it (its kind states none: its prediction
+  model is the nonlinear RK4 model and its terminal weight the DARE of that model at step h, so
+  the argument above does not carry over).
+
+The kind states the same set as its own ``invariant_set``: a state in Omega at a sample puts
+the controller in balance mode (entering switches; leaving needs more than exit_factor * rho
+>= rho), where the target's law keeps it in Omega.
 
 **The exit rule is not certified.** Balance mode is left for swing-up only once x^T S x exceeds
 ``exit_factor * rho`` (hysteresis, so a sampled step just across the boundary of Omega does not
@@ -71,7 +75,7 @@ from acrobot_drake.checks import ScenarioError, check_choice, check_positive
 from acrobot_drake.controllers.base import ControllerKind, DiscreteController, Step
 from acrobot_drake.controllers.mpc import MpcConfig
 from acrobot_drake.design import Design
-from acrobot_drake.qp import make_mpc_problem
+from acrobot_drake.qp import ExactMpcQp, make_mpc_problem
 from acrobot_drake.swingup.law import SpongSwingUp, SwingUpGains
 from acrobot_drake.swingup.search import SHIPPED_GAINS
 
@@ -155,6 +159,7 @@ class SwingUpController(DiscreteController):
                 solver=defaults.solver,
                 formulation=defaults.formulation,
             )
+            self._exact = isinstance(self._problem, ExactMpcQp)
             self._working_index = self.DeclareDiscreteState(self._problem.horizon)
         self.solves_optimisation = target == "mpc"
 
@@ -189,39 +194,66 @@ class SwingUpController(DiscreteController):
         if self._problem is None:
             return Step(self._design.saturated_lqr(x))
         signs = context.get_discrete_state(self._working_index).get_value()
-        U = self._problem.solve(x, {int(i): float(signs[i]) for i in np.flatnonzero(signs)})
-        stored = np.zeros(self._problem.horizon)
-        for i, s in self._problem.last_working.items():
-            stored[i] = s
-        discrete_state.get_mutable_vector(self._working_index).SetFromVector(stored)
+        if self._exact:
+            U, working, info = self._problem.solve(x, signs.astype(np.int8))
+            # On a fallback the solver returns an empty working set: the next step starts cold.
+            discrete_state.get_mutable_vector(self._working_index).SetFromVector(working.astype(float))
+            if info.fallback:
+                U = None
+        else:
+            U = self._problem.solve(x, {int(i): float(signs[i]) for i in np.flatnonzero(signs)})
+            stored = np.zeros(self._problem.horizon)
+            for i, s in self._problem.last_working.items():
+                stored[i] = s
+            discrete_state.get_mutable_vector(self._working_index).SetFromVector(stored)
         if U is None:
             return Step(self._design.saturated_lqr(x), fallback=True)
         limit = self._design.torque_limit
         return Step(float(np.clip(U[0], -limit, limit)))
 
 
-def hand_off_certificate(scenario):
-    """The certificate whose set the swing-up hands off in (the clipped LQR's, candidate ``dare``)."""
-    from acrobot_drake.roa import certify
+def target_kind(target: str):
+    """(kind, config) of a target: the ``lqr`` or ``mpc`` kind with its defaults."""
+    from acrobot_drake.controllers.lqr import KIND as LQR_KIND
+    from acrobot_drake.controllers.mpc import KIND as MPC_KIND
 
-    return certify(scenario, candidate="dare")
+    kinds = {"lqr": LQR_KIND, "mpc": MPC_KIND}
+    if target not in kinds:
+        raise ValueError(f"target must be one of {', '.join(TARGETS)}, got {target!r}")
+    return kinds[target], kinds[target].config()
+
+
+def hand_off_set(config: SwingUpConfig, *, design: Design, scenario) -> tuple[np.ndarray, float]:
+    """(P (4, 4), rho): the set proven invariant for the target at the scenario's torque limit, as the target
+    kind states it (``ControllerKind.invariant_set``; for both targets the clipped LQR's SOS certificate)."""
+    kind, target_config = target_kind(config.target)
+    proven = kind.invariant_set(target_config, design=design, scenario=scenario) if kind.invariant_set else None
+    if proven is None:
+        raise ValueError(f"no set is proven invariant for the target {config.target!r}")
+    P, rho = proven
+    return np.asarray(P, dtype=float), float(rho)
 
 
 def _build(config: SwingUpConfig, *, design: Design, scenario) -> SwingUpController:
     from acrobot_drake.swingup.energy import model_from_urdf
 
-    certificate = hand_off_certificate(scenario)
-    if not np.allclose(certificate.K_array, np.asarray(design.K).ravel(), rtol=1e-9, atol=1e-12):
-        raise ValueError("the certificate's LQR gain differs from the scenario design's; the set would not be its")
+    P, rho = hand_off_set(config, design=design, scenario=scenario)
     return SwingUpController(
         design=design,
         dt=scenario.dt,
         law=SpongSwingUp(model=model_from_urdf(), gains=config.gains(float(scenario.torque_limit))),
-        P=certificate.P_array,
-        rho=certificate.rho,
+        P=P,
+        rho=rho,
         target=config.target,
         exit_factor=config.exit_factor,
     )
+
+
+def _invariant_set(config: SwingUpConfig, *, design: Design, scenario):
+    """The hand-off set is invariant for the combined controller too: a state in it at a sample puts the
+    controller in balance mode (entering switches; leaving needs x^T S x > exit_factor * rho >= rho), where
+    it runs the target's law, for which the set is invariant."""
+    return hand_off_set(config, design=design, scenario=scenario)
 
 
 def _validate(config: SwingUpConfig, *, scenario, label: str) -> None:
@@ -242,21 +274,23 @@ def _validate(config: SwingUpConfig, *, scenario, label: str) -> None:
 
 
 def _describe(config: SwingUpConfig, *, design: Design, scenario) -> str:
-    certificate = hand_off_certificate(scenario)
-    source = "its torque-limit level" if certificate.limit_binds else "the SOS level"
-    target = "clipped LQR" if config.target == "lqr" else f"MPC (horizon {MpcConfig().horizon}, active set)"
+    _, rho = hand_off_set(config, design=design, scenario=scenario)
+    mpc = MpcConfig()
+    target = "clipped LQR" if config.target == "lqr" else f"MPC (horizon {mpc.horizon}, {mpc.formulation})"
     return (
         f"energy shaping + collocated PFL (k_e {config.energy_gain:g}, k_s {config.energy_sine_gain:g}, "
-        f"a_max {config.energy_sine_limit:g}, kp {config.kp:g}, kd {config.kd:g}) until x'Sx <= "
-        f"{certificate.rho:.4g} (the clipped LQR's SOS certificate, {source}), then {target}; back to swing-up "
+        f"a_max {config.energy_sine_limit:g}, kp {config.kp:g}, kd {config.kd:g}) until x'Sx <= {rho:.4g} "
+        f"(the clipped LQR's SOS certificate, proven invariant for the target), then {target}; back to swing-up "
         f"beyond {config.exit_factor:g} x that level (not certified). Logs mode (0 swing-up, 1 balance)."
     )
 
 
-def _memory_bytes(config: SwingUpConfig, *, scenario) -> float:
-    # The MPC target's active-set L (N, N) and F (N, 4), 8 bytes a float.
-    N = MpcConfig().horizon
-    return 8.0 * (N * N + 4 * N) if config.target == "mpc" else 0.0
+def _memory_bytes(config: SwingUpConfig, *, scenario) -> float | None:
+    # The MPC target's, as the mpc kind estimates it for its defaults.
+    if config.target != "mpc":
+        return 0.0
+    kind, target_config = target_kind("mpc")
+    return kind.memory_bytes(target_config, scenario=scenario)
 
 
 KIND = ControllerKind(
@@ -270,4 +304,5 @@ KIND = ControllerKind(
     color="goldenrod",
     linestyle="-",
     memory_bytes=_memory_bytes,
+    invariant_set=_invariant_set,
 )
