@@ -8,6 +8,7 @@ import pytest
 
 from acrobot_drake.checks import ScenarioError
 from acrobot_drake.comparison import prepare, run_comparison
+from acrobot_drake.controllers import KINDS
 from acrobot_drake.controllers.swingup import SwingUpConfig
 from acrobot_drake.loop import build, run
 from acrobot_drake.roa import boundary_samples, certify
@@ -74,7 +75,15 @@ def test_exit_rule_hands_back_to_swing_up_only_beyond_its_factor():
         f"{{duration: 1.0, x0: {x0}, controllers: [swingup_lqr], "
         "disturbances: {pulses: [{link: 1, start: 0.5, duration: 0.1, torque: 1.0}]}}",
     )
-    scenario, _, controllers = prepare(scenario)
+    scenario, design, controllers = prepare(scenario)
+    # The set it hands off in is the certificate's, as the target kind and the swingup kind state it.
+    P, rho = controllers["swingup_lqr"].hand_off_set
+    assert rho == certificate.rho and np.array_equal(P, certificate.P_array)
+    for target in ("lqr", "mpc"):
+        P_kind, rho_kind = KINDS["swingup"].invariant_set(
+            SwingUpConfig(target=target), design=design, scenario=scenario
+        )
+        assert rho_kind == certificate.rho and np.array_equal(P_kind, certificate.P_array)
     trajectory = run(build(scenario=scenario, controller=controllers["swingup_lqr"]))
     mode = trajectory.signals["mode"]
     np.testing.assert_array_equal(mode, _recomputed_modes(trajectory.x, certificate, 4.0))
