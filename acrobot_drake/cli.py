@@ -71,7 +71,9 @@ def run_tool(main: Callable[[list[str] | None], int], argv: list[str] | None = N
 
     previous = signal.signal(signal.SIGTERM, terminate)
     try:
-        return main(argv)
+        status = main(argv)
+        sys.stdout.flush()  # a reader that went away fails here, not in the interpreter's exit
+        return status
     except KeyboardInterrupt:
         print(f"{prog}: interrupted (Ctrl-C); nothing half-written was left", file=sys.stderr)
         return 130

@@ -183,7 +183,8 @@ def test_a_signal_mid_run_exits_with_one_line_and_leaves_the_earlier_result(sign
 
 
 def test_a_closed_stdout_ends_quietly(tmp_path):
-    # `compare | head -1`: the reader goes away after one line of the report.
+    # `compare | head -1`: the reader is gone before the report is written (closing
+    # the pipe at once makes the test deterministic; head closes it after a line).
     child = subprocess.Popen(
         [
             sys.executable,
@@ -201,7 +202,6 @@ def test_a_closed_stdout_ends_quietly(tmp_path):
         stderr=subprocess.PIPE,
         stdin=subprocess.DEVNULL,
     )
-    child.stdout.readline()
     child.stdout.close()
     err = child.stderr.read().decode()
     child.wait(timeout=60)
