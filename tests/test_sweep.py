@@ -308,6 +308,13 @@ def test_spec_round_trips_and_rejects_unknown_keys(tmp_path):
     assert load_spec(path) == tiny_spec()
 
 
+def test_wilson_interval_holds_its_share_at_the_ends():
+    # k = 0 and k = n: the share is the bound itself, not 3e-17 inside it.
+    assert wilson(0, 9)[0] == 0.0 and wilson(9, 9)[1] == 1.0
+    low, high = wilson(0, 9)
+    assert low <= 0.0 <= high and 0.29 < high < 0.31  # 0.2991: the 95% upper bound for 0 of 9
+
+
 def test_wilson_interval_reference_values():
     """Wilson 95% score intervals: 0/10 -> [0, 0.2775], 5/10 -> [0.2366, 0.7634] (published tables, 4 digits)."""
     assert wilson(0, 10) == pytest.approx((0.0, 0.27753), abs=5e-5)

@@ -216,7 +216,9 @@ def robustness_figure(table, spec: SweepSpec, a: int, limit: float, path: Path) 
             hi.append(ci[1])
         p, lo, hi = np.asarray(p), np.asarray(lo), np.asarray(hi)
         x = values + (n_c - (len(spec.controllers) - 1) / 2) * spread
-        ax.errorbar(x, p, yerr=[p - lo, hi - p], marker="o", capsize=3, label=controller)
+        ax.errorbar(
+            x, p, yerr=[np.maximum(0.0, p - lo), np.maximum(0.0, hi - p)], marker="o", capsize=3, label=controller
+        )
     ax.set_ylim(-0.03, 1.03)
     ax.set_xlabel(axis.field)
     ax.set_ylabel("P(balanced), 95% Wilson interval")
