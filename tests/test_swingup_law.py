@@ -110,9 +110,9 @@ def test_pure_pumping_energy_error_decays_as_predicted(model):
 
 
 def _load_script():
-    # The script runs the package's swingup kind (target lqr) and returns the pieces the tests check.
-    path = Path(__file__).resolve().parents[1] / "scripts" / "swingup_drake_loop.py"
-    spec = importlib.util.spec_from_file_location("swingup_drake_loop", path)
+    # The helper runs the package's swingup kind (target lqr) and returns the pieces the tests check.
+    path = Path(__file__).resolve().parent / "swingup_loop.py"
+    spec = importlib.util.spec_from_file_location("swingup_loop", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module

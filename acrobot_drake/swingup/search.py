@@ -7,7 +7,7 @@ times into the certified set and peak |u| (``--holdout 100``: also on 100 other
 starts). The simulation is a plain-float fixed-step RK4 of the closed-form model
 (:mod:`acrobot_drake.swingup.energy`), the torque held for each control period dt,
 so it is fast enough for a search; the project's Drake closed loop confirms the
-result (``scripts/swingup_drake_loop.py``, tests/test_swingup_law.py).
+result (``python -m acrobot_drake.swingup.montecarlo``, tests/test_swingup_law.py).
 
 Hand-off: at each sample t_k the (wrapped) state is tested against the
 certified set {x^T P x <= rho} (:mod:`acrobot_drake.roa`); inside it the clipped

@@ -5,7 +5,9 @@ target ``lqr``): the swing-up law until the sampled, wrapped state is inside the
 SOS-certified set {x^T S x <= rho} (:func:`acrobot_drake.roa.certify`), then the clipped
 LQR, back to swing-up only beyond exit_factor * rho; the mode is its logged signal.
 
-    PYTHONPATH=$PWD python scripts/swingup_drake_loop.py [--starts 20] [--duration 30] [--seed 2026]
+    python tests/swingup_loop.py [--starts 20] [--duration 30] [--seed 2026]
+
+(the user's command is ``python -m acrobot_drake.swingup.montecarlo``)
 
 runs ``--starts`` seeded perturbed starts (``acrobot_drake.swingup.search.perturbed_starts``)
 plus the exact hanging state at 5 N*m with the shipped gains, and prints, per run, the
