@@ -6,6 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from logs_equal import assert_same_logs
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
@@ -31,17 +32,6 @@ def _scenario(**changes) -> Scenario:
 def _controller(**changes) -> tuple[Scenario, object, NmpcController]:
     sc, design, controllers = prepare(_scenario(**changes))
     return sc, design, controllers[sc.controllers[0]]
-
-
-def _same_logs(a, b) -> None:
-    # Bit for bit: the same operations on the same data (solve_time is wall clock).
-    np.testing.assert_array_equal(a.x, b.x)
-    np.testing.assert_array_equal(a.u, b.u)
-    np.testing.assert_array_equal(a.x_final, b.x_final)
-    assert set(a.signals) == set(b.signals)
-    for name in a.signals:
-        if name != "solve_time":
-            np.testing.assert_array_equal(a.signals[name], b.signals[name], err_msg=name)
 
 
 def test_the_controllers_own_torque_never_exceeds_the_limit_in_the_closed_loop():
@@ -94,14 +84,14 @@ def test_same_inputs_give_the_same_logs_and_one_diagram_reruns_from_fresh_contex
     sc = _scenario(x0=[0.03, 0.0, 0.0, 0.0], duration=0.6)
     first = run_comparison(scenario=sc).trajectories["nmpc"]
     again = run_comparison(scenario=sc).trajectories["nmpc"]
-    _same_logs(first, again)
+    assert_same_logs(first, again)
     sc, _, controllers = prepare(sc)
     built = build(scenario=sc, controller=controllers["nmpc"])
     one = run(built)
     elsewhere = run(built, x0=np.array([-0.02, 0.1, 0.01, 0.0]))
     two = run(built)
-    _same_logs(one, two)
-    _same_logs(one, first)
+    assert_same_logs(one, two)
+    assert_same_logs(one, first)
     assert not np.array_equal(elsewhere.u, one.u)
     # The counters are logged: QP iterations every step (> 0 once the limit binds), no reset.
     assert one.columns["rti"] == ("rti_qp_iterations", "rti_resets")

@@ -12,6 +12,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from logs_equal import assert_same_logs
 
 from acrobot_drake import controllers
 from acrobot_drake.bench.run import bench_scenario, build_parser
@@ -29,21 +30,9 @@ from acrobot_drake.scenario import dump_scenario, load_scenario, merge_yaml, val
 _LOGGED = ("x", "u", "x_hat", "y", "fallback")
 
 
-def _same_logs(a, b) -> None:
-    # Bit for bit: the same operations on the same data. solve_time is wall
-    # clock and is the one logged signal allowed to differ.
-    np.testing.assert_array_equal(a.x, b.x)
-    np.testing.assert_array_equal(a.u, b.u)
-    np.testing.assert_array_equal(a.x_final, b.x_final)
-    assert set(a.signals) == set(b.signals)
-    for name in a.signals:
-        if name != "solve_time":
-            np.testing.assert_array_equal(a.signals[name], b.signals[name], err_msg=name)
-
-
 @pytest.mark.parametrize("kind", sorted(KINDS))
 @pytest.mark.parametrize("scenario_name", ["torque-limited", "encoders"])
-def test_one_diagram_run_from_fresh_contexts_gives_the_same_logs(kind, scenario_name):
+def test_one_diagram_run_from_fresh_contexts_gives_theassert_same_logs(kind, scenario_name):
     # 0.4 s at 3 N*m from the paper's x0: the MPC's plan is saturated over
     # many steps at the end of the run (its working set is not empty), so a
     # warm start leaking into the next run would change its first steps.
@@ -53,7 +42,7 @@ def test_one_diagram_run_from_fresh_contexts_gives_the_same_logs(kind, scenario_
     first = run(built)
     elsewhere = run(built, x0=np.array([-0.01, 0.05, 0.02, 0.0]))  # another run in between
     second = run(built)
-    _same_logs(first, second)
+    assert_same_logs(first, second)
     assert not np.array_equal(elsewhere.x, first.x)
     if kind == "mpc" and scenario_name == "torque-limited":
         mpc = built.diagram.GetSubsystemByName("mpc")
@@ -215,6 +204,6 @@ def test_one_built_diagram_runs_other_seeds_starts_and_plants_as_a_new_build_wou
     reused = run(build(scenario=base, controller=controllers["mpc"]), scenario=other)
     _, _, fresh_controllers = prepare(other)
     fresh = run(build(scenario=other, controller=fresh_controllers["mpc"]))
-    _same_logs(reused, fresh)
+    assert_same_logs(reused, fresh)
     with pytest.raises(ValueError, match="per-run"):
         run(build(scenario=base, controller=prepare(base)[2]["mpc"]), scenario=dataclasses.replace(other, dt=0.02))
