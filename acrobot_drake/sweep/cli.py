@@ -115,6 +115,17 @@ def _certificate(path: str | None):
     return P, rho
 
 
+def _oracle(path: str | None):
+    if path is None:
+        return None
+    from acrobot_drake.nmpc.oracle import oracle_columns
+
+    try:
+        return oracle_columns(path)
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise SpecError(f"--oracle {path!r}: not an oracle CSV file ({type(e).__name__}: {e})") from None
+
+
 def parse_args(argv):
     parser = argparse.ArgumentParser(
         prog="python -m acrobot_drake.sweep",
@@ -146,6 +157,11 @@ def parse_args(argv):
     parser.add_argument(
         "--certificate", metavar="FILE", help="JSON {P: 4x4 public order, rho}: draw x^T P x <= rho on every slice"
     )
+    parser.add_argument(
+        "--oracle",
+        metavar="FILE",
+        help="a python -m acrobot_drake.nmpc.oracle CSV: draw its verdicts over the ROA and radius figures",
+    )
     parser.add_argument("--dry-run", action="store_true", help="print the estimate of the work and exit")
     parser.add_argument("--stop-after-chunks", type=int, metavar="K", help=argparse.SUPPRESS)
     return parser.parse_args(argv)
@@ -175,6 +191,7 @@ def main(argv=None) -> int:
     try:
         spec = build_spec(args)
         certificate = _certificate(args.certificate)
+        oracle = _oracle(args.oracle)
         if args.dry_run:
             from acrobot_drake.sweep.engine import describe, estimate_range
             from acrobot_drake.sweep.spec import count_runs, validate_spec, work_items
@@ -224,7 +241,7 @@ def main(argv=None) -> int:
             )
         markdown += "\n"
     atomic_write_text(args.out / "summary.md", markdown)
-    figures = write_figures(result.table, spec, args.out, certificate=certificate)
+    figures = write_figures(result.table, spec, args.out, certificate=certificate, oracle=oracle)
     print(markdown)
     overhead = summary["timing"].get("engine_overhead")
     busy = summary["timing"].get("sum_of_run_wall_s_per_worker")

@@ -10,6 +10,12 @@
   torque limit, per controller (median over rays, and the range).
 - ``robustness-<axis>-<limit>Nm.png``: success probability against the axis's
   values with 95% Wilson intervals, per controller.
+
+With ``oracle`` (the columns of a ``python -m acrobot_drake.nmpc.oracle`` file,
+:func:`acrobot_drake.nmpc.oracle.oracle_columns`), the ROA panels mark the cells
+the oracle reached (black dots) and its radius along rays in the slice's plane
+(a black line), and the radius figure adds the oracle's radii (black, dashed);
+rows are matched to cells and rays by their x0 and direction, not by index.
 """
 
 from __future__ import annotations
@@ -89,7 +95,71 @@ def _draw_certificate(ax, certificate, grid) -> None:
         ax.legend(loc="upper right", fontsize=7)
 
 
-def roa_figure(table, spec: SweepSpec, g: int, limit: float, path: Path, certificate=None) -> Path | None:
+def oracle_grid(oracle, grid: GridSlice, limit: float) -> np.ndarray | None:
+    """(num[0], num[1]) codes of the oracle's verdict per cell: 1 reached, 0 not found, -1 no row; None if none."""
+    if not oracle:
+        return None
+    sel = (oracle["section"] == "grid") & (oracle["torque_limit"] == limit)
+    if not sel.any():
+        return None
+    x0 = np.stack([oracle[f"x0_{n}"][sel] for n in STATE_AXES], axis=1)
+    reached = oracle["reached"][sel].astype(bool)
+    codes = np.full(tuple(grid.num), -1)
+    va, vb = grid.values()
+    for i, x in enumerate(va):
+        for j, y in enumerate(vb):
+            hit = np.all(np.abs(x0 - np.asarray(grid.point(x, y))) <= 1e-9, axis=1)
+            if hit.any():
+                codes[i, j] = int(reached[hit][-1])
+    return codes if (codes >= 0).any() else None
+
+
+def oracle_ray_radii(oracle, directions: np.ndarray, limit: float) -> np.ndarray | None:
+    """Per unit direction (M, 4): the oracle's largest reached radius (0 if none reached, nan if no row)."""
+    if not oracle:
+        return None
+    sel = (oracle["section"] == "ray") & (oracle["torque_limit"] == limit)
+    if not sel.any():
+        return None
+    d = np.stack([oracle[f"dir_{n}"][sel] for n in STATE_AXES], axis=1)
+    rs, ok = oracle["radius"][sel], oracle["reached"][sel].astype(bool)
+    out = np.full(len(directions), np.nan)
+    for k, direction in enumerate(directions):
+        mine = np.all(np.abs(d - direction) <= 1e-9, axis=1)
+        if mine.any():
+            out[k] = float(rs[mine & ok].max()) if (mine & ok).any() else 0.0
+    return None if np.all(np.isnan(out)) else out
+
+
+def _draw_oracle(ax, oracle, spec: SweepSpec, grid: GridSlice, limit: float) -> None:
+    if not oracle:
+        return
+    codes = oracle_grid(oracle, grid, limit)
+    if codes is not None:
+        va, vb = grid.values()
+        A, B = np.meshgrid(va, vb, indexing="ij")
+        B = B + grid.shear * A
+        ax.plot(A[codes == 1], B[codes == 1], "k.", ms=3, label=f"oracle reached ({int((codes == 1).sum())})")
+    a, b = (STATE_AXES.index(name) for name in grid.axes)
+    others = [k for k in range(4) if k not in (a, b)]
+    for rays in spec.rays:
+        dirs = rays.unit_directions()
+        radii = oracle_ray_radii(oracle, dirs, limit)
+        if radii is None:
+            continue
+        # Rays in the slice's plane (the other coordinates 0, as the slice's at).
+        planar = [k for k in range(len(dirs)) if np.all(dirs[k, others] == 0) and np.isfinite(radii[k])]
+        if not planar or any(grid.at[k] != 0 for k in others):
+            continue
+        ends = np.array([radii[k] * dirs[k, [a, b]] for k in planar])
+        order = np.argsort(np.arctan2(ends[:, 1], ends[:, 0]))
+        ends = np.vstack([ends[order], ends[order][:1]])
+        ax.plot(ends[:, 0], ends[:, 1], "k-", lw=0.9, label="oracle radius along rays")
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper right", fontsize=7)
+
+
+def roa_figure(table, spec: SweepSpec, g: int, limit: float, path: Path, certificate=None, oracle=None) -> Path | None:
     """Heat maps per controller on grid g at one limit; None if no rows."""
     cols = columns(table)
     grid = spec.grids[g]
@@ -117,6 +187,7 @@ def roa_figure(table, spec: SweepSpec, g: int, limit: float, path: Path, certifi
         ax.set_title(f"{controller}: {k}/{codes.size} cells balance", fontsize=10)
         ax.set_xlabel(_axis_label(grid.axes[0]))
         _draw_certificate(ax, certificate, grid)
+        _draw_oracle(ax, oracle, spec, grid, limit)
     axes[0][0].set_ylabel(_axis_label(grid.axes[1]))
     if mesh is not None and norm is not None:
         fig.colorbar(mesh, ax=axes[0].tolist(), label="cost of the balanced run (log)", shrink=0.85)
@@ -159,7 +230,7 @@ def diff_figure(table, spec: SweepSpec, g: int, limit: float, controller: str, p
     return path
 
 
-def radius_figure(table, spec: SweepSpec, r: int, path: Path) -> Path:
+def radius_figure(table, spec: SweepSpec, r: int, path: Path, oracle=None) -> Path:
     """Radius along the rays of set r against the torque limit, per controller."""
     cols = columns(table)
     limits = list(spec.torque_limits)
@@ -176,6 +247,16 @@ def radius_figure(table, spec: SweepSpec, r: int, path: Path) -> Path:
         ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.12)
         for ray in radii[order].T:  # each ray, thin
             ax.plot(x, ray, color=line.get_color(), lw=0.7, alpha=0.45, marker=".", ms=3)
+    dirs = spec.rays[r].unit_directions()
+    found = [(x, oracle_ray_radii(oracle, dirs, v)) for x, v in zip(xs, limits, strict=True)]
+    found = sorted((x, rr) for x, rr in found if rr is not None)
+    if found:
+        x = np.array([x for x, _ in found])
+        radii = np.array([rr for _, rr in found])  # (L, rays), nan where the oracle has no row
+        label = f"oracle: median of {int(np.isfinite(radii).sum(axis=1).max())} rays"
+        ax.plot(x, np.nanmedian(radii, axis=1), "k--", marker="*", ms=8, lw=1.5, label=label)
+        for ray in radii.T:
+            ax.plot(x, ray, "k", lw=0.5, alpha=0.35, ls="--", marker=".", ms=3)
     ticks = [f"{v:g}" if math.isfinite(v) else "none" for v in np.asarray(limits)[order]]
     ax.set_xticks(np.asarray(xs)[order], ticks)
     ax.set_xlabel("torque limit (N·m)")
@@ -234,20 +315,21 @@ def robustness_figure(table, spec: SweepSpec, a: int, limit: float, path: Path) 
     return path
 
 
-def write_figures(table, spec: SweepSpec, out_dir: Path, certificate=None) -> list[Path]:
+def write_figures(table, spec: SweepSpec, out_dir: Path, certificate=None, oracle=None) -> list[Path]:
     """Every figure the spec's axes allow, into ``out_dir``.
 
     Args:
         certificate: None, or (P (4, 4) public order, rho): the certified set
             x^T P x <= rho (e.g. from ``acrobot_drake.roa.certificate``), drawn
             on every slice.
+        oracle: None, or an oracle file's columns, drawn over the ROA and radius figures.
     """
     out_dir = Path(out_dir)
     paths: list[Path] = []
     for g, grid in enumerate(spec.grids):
         for limit in spec.torque_limits:
             stem = f"{_safe(grid.label)}-{_limit_name(limit)}"
-            p = roa_figure(table, spec, g, limit, out_dir / f"roa-{stem}.png", certificate)
+            p = roa_figure(table, spec, g, limit, out_dir / f"roa-{stem}.png", certificate, oracle)
             if p is not None:
                 paths.append(p)
             for controller in spec.controllers:
@@ -258,7 +340,8 @@ def write_figures(table, spec: SweepSpec, out_dir: Path, certificate=None) -> li
                 if p is not None:
                     paths.append(p)
     for r, rays in enumerate(spec.rays):
-        paths.append(radius_figure(table, spec, r, out_dir / f"radius-vs-limit-{_safe(rays.name or f'rays{r}')}.png"))
+        name = f"radius-vs-limit-{_safe(rays.name or f'rays{r}')}.png"
+        paths.append(radius_figure(table, spec, r, out_dir / name, oracle))
     for a, axis in enumerate(spec.robustness):
         for limit in spec.torque_limits:
             name = f"robustness-{_safe(axis.name or axis.field)}-{_limit_name(limit)}.png"
