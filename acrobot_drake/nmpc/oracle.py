@@ -13,7 +13,8 @@
 **Why multiple shooting on the analytic model, not Drake's DirectCollocation.** The dynamics are
 :class:`acrobot_drake.nmpc.model.AcrobotModel` (read from the URDF plant; tests prove f and its
 Jacobians equal to the MultibodyPlant's), so no third model is written. DirectCollocation needs a
-Drake System with AutoDiff: the MultibodyPlant's costs ~11x more per evaluation (FINDINGS.md), and
+Drake System with AutoDiff: inside DirectCollocation a prototype measured the MultibodyPlant's
+AutoDiff ~11x slower than Drake's analytic AcrobotPlant (which is not the URDF's model), and
 wrapping the numpy model as an AutoDiff System would be slower still. Here one Drake constraint
 holds all N defects, evaluated batched over the intervals with exact Jacobians (the model's RK4
 Jacobians, and d/dh of the RK4 map derived below), its sparsity declared to SNOPT. Inputs held
@@ -680,66 +681,161 @@ def ray_bisection(oracle: Oracle, direction, torque_limit, *, max_radius, steps,
     return lo, hi, rows
 
 
-def run_rays(oracle: Oracle, spec, limits, writer: _Writer, steps=None, max_radius=None) -> list[dict]:
-    """Every ray of the spec's ray sets at every limit; returns a summary row per ray and limit."""
-    done: dict[tuple, list[dict]] = {}
-    for row in writer.done:
-        if row["section"] == "ray":
-            done.setdefault(_key(row), []).append(row)
-    summary = []
+def ray_tasks(spec, limits, steps=None, max_radius=None) -> list[dict]:
+    """One task (plain data) per ray of the spec's ray sets and limit: a bisection."""
+    tasks = []
     for r, rays in enumerate(spec.rays):
-        n_steps = int(steps or rays.bisection_steps)
-        top = float(max_radius or rays.max_radius)
         dirs = rays.unit_directions()
         for limit in limits:
             for i, d in enumerate(dirs):
-                key = ("ray", r, i, -1, float(limit))
-                wall0 = time.perf_counter()
-                lo, hi, new = ray_bisection(
-                    oracle,
-                    d,
-                    limit,
-                    max_radius=top,
-                    steps=n_steps,
-                    done=done.get(key, ()),
-                    emit=writer.write,
-                    group=r,
-                    i=i,
-                    j=-1,
+                tasks.append(
+                    {
+                        "kind": "ray",
+                        "key": ("ray", r, i, -1, float(limit)),
+                        "direction": [float(v) for v in d],
+                        "steps": int(steps or rays.bisection_steps),
+                        "max_radius": float(max_radius or rays.max_radius),
+                        "label": f"ray set {r} ray {i + 1}/{len(dirs)} at {limit:g} N*m",
+                    }
                 )
-                cpu = sum(row["solve_cpu_s"] for row in new)
-                _progress(
-                    f"ray set {r} ray {i + 1}/{len(dirs)} at {limit:g} N*m: radius in [{lo:.4g}, {hi:.4g}) "
-                    f"({len(new)} solves now, {cpu:.1f} s CPU, {time.perf_counter() - wall0:.1f} s wall)"
-                )
-                summary.append({"group": r, "i": i, "torque_limit": float(limit), "radius": lo, "upper": hi})
-    return summary
+    return tasks
 
 
-def run_grid(oracle: Oracle, spec, limits, writer: _Writer, *, g: int = 0) -> None:
-    """Every cell of the spec's grid g at every limit, column by column; a reached cell's solution
-    warm-starts the next cell of its column."""
-    from acrobot_drake.sweep.spec import GridSlice  # noqa: F401  (the spec's type)
-
+def grid_tasks(spec, limits, g: int = 0) -> list[dict]:
+    """One task per column of the spec's grid g and limit (its cells warm-start each other)."""
     grid = spec.grids[g]
     va, vb = grid.values()
-    done = {_key(row) for row in writer.done if row["section"] == "grid"}
-    for limit in limits:
-        total, reached_count, wall0 = len(va) * len(vb), 0, time.perf_counter()
-        for i, x in enumerate(va):
-            warm = None
-            for j, y in enumerate(vb):
-                if ("grid", g, i, j, float(limit)) in done:
-                    continue
-                x0 = np.asarray(grid.point(x, y))
-                res = oracle.solve(x0, limit, warm=warm)
-                writer.write(_row(oracle, res, section="grid", group=g, i=i, j=j, torque_limit=float(limit)))
-                reached_count += res.reached
-                warm = (res.X, res.U, res.final_time) if res.reached else warm
-            _progress(
-                f"grid {grid.label} at {limit:g} N*m: column {i + 1}/{len(va)} done, {reached_count} reached so far "
-                f"of {total} cells, {time.perf_counter() - wall0:.0f} s wall"
-            )
+    return [
+        {
+            "kind": "column",
+            "key": ("grid", g, i, -1, float(limit)),
+            "x0s": [grid.point(x, y) for y in vb],
+            "label": f"grid {grid.label} at {limit:g} N*m: column {i + 1}/{len(va)}",
+        }
+        for limit in limits
+        for i, x in enumerate(va)
+    ]
+
+
+def run_task(oracle: Oracle, task: dict, done=(), emit=None) -> list[dict]:
+    """Solves one task's states (skipping those ``done`` holds); returns the new rows."""
+    _, group, i, _, limit = task["key"]
+    if task["kind"] == "ray":
+        return ray_bisection(
+            oracle,
+            task["direction"],
+            limit,
+            max_radius=task["max_radius"],
+            steps=task["steps"],
+            done=done,
+            emit=emit,
+            group=group,
+            i=i,
+            j=-1,
+        )[2]
+    rows, warm, done_j = [], None, {int(r["j"]) for r in done}
+    for j, x0 in enumerate(task["x0s"]):
+        if j in done_j:
+            continue
+        res = oracle.solve(np.asarray(x0), limit, warm=warm)
+        row = _row(oracle, res, section="grid", group=group, i=i, j=j, torque_limit=limit)
+        rows.append(row)
+        if emit is not None:
+            emit(row)
+        warm = (res.X, res.U, res.final_time) if res.reached else warm
+    return rows
+
+
+#: Per worker process: the oracles built so far, by config (an Oracle holds only constants and a
+#: scratch program, so reusing one between tasks changes no verdict).
+_ORACLES: dict = {}
+
+
+def _remote_task(config: OracleConfig, task: dict, done: list[dict]) -> list[dict]:
+    if config not in _ORACLES:
+        _ORACLES.clear()
+        _ORACLES[config] = Oracle(config)
+    return run_task(_ORACLES[config], task, done)
+
+
+def run_tasks(oracle: Oracle, tasks: list[dict], writer: _Writer, workers: int = 1) -> list[dict]:
+    """Runs the tasks, writing every row; ``workers`` >= 2 runs them on a local Dask cluster of
+    that many processes (as the sweep's engine does), else in this process. Returns every row
+    of the tasks (those the file already held, then the new ones)."""
+    done: dict[tuple, list[dict]] = {}
+    for row in writer.done:
+        if row["section"] in ("ray", "grid"):
+            key = (row["section"], int(row["group"]), int(row["i"]), -1, float(row["torque_limit"]))
+            done.setdefault(key, []).append(row)
+    rows: list[dict] = []
+
+    def finished(task, new, seconds):
+        cpu = sum(r["solve_cpu_s"] for r in new)
+        mine = done.get(task["key"], []) + new
+        text = f"{len(new)} solves now, {cpu:.1f} s CPU, {seconds:.1f} s wall"
+        if task["kind"] == "ray":
+            ok = [r["radius"] for r in mine if r["reached"]]
+            bad = [r["radius"] for r in mine if not r["reached"]]
+            lo, hi = max(ok, default=0.0), min(bad, default=task["max_radius"])
+            _progress(f"{task['label']}: radius in [{lo:.4g}, {hi:.4g}) ({text})")
+        else:
+            _progress(f"{task['label']}: {sum(r['reached'] for r in mine)} of {len(task['x0s'])} reached ({text})")
+        rows.extend(mine)
+
+    if workers <= 1:
+        for task in tasks:
+            wall0 = time.perf_counter()
+            new = run_task(oracle, task, done.get(task["key"], ()), emit=writer.write)
+            finished(task, new, time.perf_counter() - wall0)
+        return rows
+    from distributed import Client, LocalCluster, as_completed
+
+    cluster = LocalCluster(
+        n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None, host="127.0.0.1"
+    )
+    client = Client(cluster)
+    try:
+        wall0 = time.perf_counter()
+        futures = {
+            client.submit(_remote_task, oracle.config, task, done.get(task["key"], []), pure=False): task
+            for task in tasks
+        }
+        for future in as_completed(list(futures)):
+            new = future.result()
+            for row in new:
+                writer.write(row)
+            finished(futures[future], new, time.perf_counter() - wall0)
+    finally:
+        client.close()
+        cluster.close()
+    return rows
+
+
+def ray_summary(rows: list[dict]) -> list[dict]:
+    """Per (ray set, ray, limit) of bisection rows: the bracket [radius, upper)."""
+    out: dict[tuple, dict] = {}
+    for r in rows:
+        if r["section"] != "ray":
+            continue
+        key = (int(r["group"]), int(r["i"]), float(r["torque_limit"]))
+        s = out.setdefault(key, {"group": key[0], "i": key[1], "torque_limit": key[2], "radius": 0.0, "upper": None})
+        if r["reached"]:
+            s["radius"] = max(s["radius"], float(r["radius"]))
+        else:
+            s["upper"] = float(r["radius"]) if s["upper"] is None else min(s["upper"], float(r["radius"]))
+    return [out[k] for k in sorted(out)]
+
+
+def run_rays(oracle: Oracle, spec, limits, writer: _Writer, steps=None, max_radius=None, workers: int = 1):
+    """Every ray of the spec's ray sets at every limit; returns a summary row per ray and limit
+    (``upper`` None when every step reached: the bracket's top is max_radius)."""
+    return ray_summary(run_tasks(oracle, ray_tasks(spec, limits, steps, max_radius), writer, workers))
+
+
+def run_grid(oracle: Oracle, spec, limits, writer: _Writer, *, g: int = 0, workers: int = 1) -> list[dict]:
+    """Every cell of the spec's grid g at every limit, column by column; a reached cell's solution
+    warm-starts the next cell of its column. Returns the rows."""
+    return run_tasks(oracle, grid_tasks(spec, limits, g), writer, workers)
 
 
 def compare_table(sweep_dir: str | Path, oracle_file: str | Path) -> str:
@@ -805,6 +901,9 @@ Modes:
   --table SWEEP_DIR          solves nothing: prints per ray the radii of a finished sweep's
                              controllers next to the oracle's of --out FILE.csv, and their ratios
 
+--workers N (N >= 2) runs the rays or grid columns on a local Dask cluster of N processes (the
+sweep's setup); the default runs them here, one after another, with progress on stderr.
+
 Output (--out FILE.csv, one row per solve, appended and flushed as it goes; --resume continues a
 file, skipping what it holds): section, group, i, j, step, torque_limit, radius, dir_*, x0_*,
 verdict, reached, final_time_s, cost, solve_wall_s, solve_cpu_s, solver_status, attempts, guess,
@@ -854,6 +953,13 @@ def parse_args(argv):
     )
     p.add_argument("--out", type=Path, metavar="FILE.csv", help="write the rows here (required for --rays, --grid)")
     p.add_argument("--resume", action="store_true", help="continue --out: skip the solves it already holds")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        metavar="N",
+        help="N >= 2: rays / grid columns on a local Dask cluster of N processes (default 1: this process)",
+    )
     p.add_argument("--bisection-steps", type=int, metavar="K", help="override the spec's bisection steps")
     p.add_argument("--max-radius", type=float, metavar="R", help="override the spec's bisection upper end")
     d = OracleConfig()
@@ -916,6 +1022,8 @@ def main(argv=None) -> int:
                 raise ValueError(f"--rays {args.rays!r}: the spec has no rays")
             if args.grid is not None and not spec.grids:
                 raise ValueError(f"--grid {args.grid!r}: the spec has no grid")
+        if args.workers < 0:
+            raise ValueError(f"--workers must be >= 0, got {args.workers}")
         for name in ("bisection_steps", "max_radius"):
             v = getattr(args, name)
             if v is not None and not v > 0:
@@ -939,12 +1047,14 @@ def main(argv=None) -> int:
                 if writer is not None:
                     writer.write(_row(oracle, res, torque_limit=limit))
         elif args.rays is not None:
-            summary = run_rays(oracle, spec, limits, writer, args.bisection_steps, args.max_radius)
+            summary = run_rays(oracle, spec, limits, writer, args.bisection_steps, args.max_radius, args.workers)
             print("group  ray  limit (N*m)  oracle radius  bracket upper end")
             for s in summary:
-                print(f"{s['group']:5d} {s['i']:4d} {s['torque_limit']:12g} {s['radius']:14.5g} {s['upper']:18.5g}")
+                upper = "max_radius" if s["upper"] is None else f"{s['upper']:.5g}"
+                print(f"{s['group']:5d} {s['i']:4d} {s['torque_limit']:12g} {s['radius']:14.5g} {upper:>18}")
         else:
-            run_grid(oracle, spec, limits, writer)
+            rows = run_grid(oracle, spec, limits, writer, workers=args.workers)
+            print(f"{sum(r['reached'] for r in rows)} of {len(rows)} cells reached")
     finally:
         if writer is not None:
             writer.close()
