@@ -263,7 +263,7 @@ class _Defects:
         X = v[: 4 * (N + 1)].reshape(N + 1, 4)
         U = v[4 * (N + 1) : 4 * (N + 1) + N]
         T = v[-1]
-        y, Gx, Gu, Gh = _map(self.model, X[:-1], U, T / N, self.substeps, derivatives=autodiff)
+        y, Gx, Gu, Gh = rk4_map(self.model, X[:-1], U, T / N, self.substeps, derivatives=autodiff)
         defects = (y - X[1:]).ravel()
         if not autodiff:
             return defects
@@ -275,10 +275,6 @@ class _Defects:
         grad = np.einsum("kij,kjd->kid", Gx, gX[:-1]) + Gu[:, :, None] * gU[:, None, :]
         grad += (Gh / N)[:, :, None] * gT[None, None, :] - gX[1:]
         return InitializeAutoDiff(defects, grad.reshape(4 * N, nd))[:, 0]
-
-
-def _map(model, x, u, h, substeps, *, derivatives):
-    return rk4_map(model, x, u, h, substeps, derivatives=derivatives)
 
 
 class _Cost:
@@ -972,7 +968,8 @@ def parse_args(argv):
         "--terminal-radius",
         type=float,
         default=d.terminal_radius,
-        help="0: x_N = 0 exactly (default); else |x_N| <= this",
+        help="0: x_N = 0 exactly (default, the measured setting); else |x_N| <= this (less robust: with the cost "
+        "objective SNOPT can push T to t_min)",
     )
     p.add_argument("--objective", choices=("cost", "time"), default=d.objective, help="what SNOPT minimises (cost)")
     p.add_argument("--attempts", type=int, default=d.attempts, help=f"initial guesses per state ({d.attempts})")
