@@ -42,7 +42,7 @@ import scipy.linalg
 from pydrake.systems.estimators import DiscreteTimeSteadyStateKalmanFilter
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from acrobot_drake.checks import ScenarioError, check_bool, check_int, check_positive, check_vector
+from acrobot_drake.checks import ScenarioError, check_bool, check_choice, check_int, check_positive, check_vector
 from acrobot_drake.linearization import LinearModel
 from acrobot_drake.loop.bus import LoopBus, LoopFeature, Signal
 from acrobot_drake.loop.sensors import AngleEncoders, SensorConfig, noise_samples
@@ -68,15 +68,30 @@ class EstimatorConfig:
             quantisation error is uniform on +-delta/2).
         initial_estimate: (4,) the estimate before the first reading, public
             order, rad and rad/s.
+        kind: ``steady_state`` (the default: the steady-state filter above) or
+            ``ekf``, the extended Kalman filter on the nonlinear model
+            (:mod:`acrobot_drake.loop.ekf`), for runs far from upright (swing-up).
+            Both use the noise model above, W per period.
+        initial_std: (4,) ``ekf`` only: standard deviations of the initial
+            estimate's error, rad and rad/s (P_0 = diag(initial_std^2)); the
+            default 0.05 is the swing-up Monte Carlo's start perturbation.
+        substeps: ``ekf`` only: RK4 steps per period in its prediction (>= 1).
     """
 
     enabled: bool = False
+    kind: str = "steady_state"
     process_noise_std: list[float] = dataclasses.field(default_factory=lambda: [1e-6, 3e-4, 1e-6, 3e-4])
     measurement_noise_std: list[float] = dataclasses.field(default_factory=lambda: [1e-3, 1e-3])
     initial_estimate: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0])
+    initial_std: list[float] = dataclasses.field(default_factory=lambda: [0.05, 0.05, 0.05, 0.05])
+    substeps: int = 1
 
 
 C_ANGLES: np.ndarray = np.eye(4)[list(ANGLE_INDICES)]
+
+#: The estimator kinds: the steady-state filter designed at the upright, and the
+#: extended Kalman filter on the nonlinear model (:mod:`acrobot_drake.loop.ekf`).
+ESTIMATOR_KINDS: tuple[str, ...] = ("steady_state", "ekf")
 
 
 def _wrap(angle: np.ndarray) -> np.ndarray:
@@ -289,6 +304,16 @@ class OutputFeedback(LoopFeature):
         check_positive(sensors.noise_std, "sensors.noise_std (rad)", allow_zero=True)
         check_int(sensors.delay_steps, "sensors.delay_steps", minimum=0, maximum=1)
         check_bool(estimator.enabled, "estimator.enabled")
+        check_choice(estimator.kind, "estimator.kind", ESTIMATOR_KINDS)
+        check_vector(estimator.initial_std, "estimator.initial_std", 4, nonnegative=True)
+        check_int(estimator.substeps, "estimator.substeps", minimum=1)
+        if estimator.kind != "ekf":
+            # The steady-state filter has no covariance to start or model to integrate:
+            # these settings would silently do nothing.
+            defaults = EstimatorConfig()
+            for name in ("initial_std", "substeps"):
+                if getattr(estimator, name) != getattr(defaults, name):
+                    raise ScenarioError(f"estimator.{name} is set but applies only to estimator.kind: ekf")
         if not estimator.enabled and sensors != SensorConfig():
             # Without the filter the controllers see the true state: sensor
             # settings would silently do nothing.
@@ -296,6 +321,8 @@ class OutputFeedback(LoopFeature):
         check_vector(estimator.process_noise_std, "estimator.process_noise_std", 4, nonnegative=True)
         check_vector(estimator.measurement_noise_std, "estimator.measurement_noise_std", 2, positive=True)
         check_vector(estimator.initial_estimate, "estimator.initial_estimate", 4)
+        if estimator.enabled and estimator.kind == "ekf":
+            return  # the noise vectors are checked above; the EKF needs no Riccati solution
         if estimator.enabled:
             from acrobot_drake.linearization import upright_linear_model
 
@@ -326,18 +353,37 @@ class OutputFeedback(LoopFeature):
                 noise=noise_samples(seed=scenario.seed, std=sensors.noise_std, count=scenario.num_steps + 1),
             ),
         )
-        design = design_kalman(
-            model=upright_linear_model(bus.dt),
-            process_noise_std=np.asarray(cfg.process_noise_std, dtype=float),
-            measurement_noise_std=np.asarray(cfg.measurement_noise_std, dtype=float),
-            delay_steps=sensors.delay_steps,
-        )
-        estimator = bus.add(
-            "kalman_filter",
-            KalmanFilterSystem(
-                design=design, dt=bus.dt, initial_estimate=np.asarray(cfg.initial_estimate, dtype=float)
-            ),
-        )
+        if cfg.kind == "ekf":
+            from acrobot_drake.loop.ekf import ExtendedKalmanFilter, ExtendedKalmanFilterSystem
+
+            ekf = ExtendedKalmanFilter.make(
+                dt=bus.dt,
+                process_noise_std=np.asarray(cfg.process_noise_std, dtype=float),
+                measurement_noise_std=np.asarray(cfg.measurement_noise_std, dtype=float),
+                delay_steps=sensors.delay_steps,
+                substeps=cfg.substeps,
+            )
+            estimator = bus.add(
+                "kalman_filter",
+                ExtendedKalmanFilterSystem(
+                    ekf=ekf,
+                    initial_estimate=np.asarray(cfg.initial_estimate, dtype=float),
+                    initial_std=np.asarray(cfg.initial_std, dtype=float),
+                ),
+            )
+        else:
+            design = design_kalman(
+                model=upright_linear_model(bus.dt),
+                process_noise_std=np.asarray(cfg.process_noise_std, dtype=float),
+                measurement_noise_std=np.asarray(cfg.measurement_noise_std, dtype=float),
+                delay_steps=sensors.delay_steps,
+            )
+            estimator = bus.add(
+                "kalman_filter",
+                KalmanFilterSystem(
+                    design=design, dt=bus.dt, initial_estimate=np.asarray(cfg.initial_estimate, dtype=float)
+                ),
+            )
         bus.builder.Connect(bus.feedback, encoders.get_input_port())
         bus.builder.Connect(encoders.GetOutputPort("y"), estimator.GetInputPort("y"))
         bus.builder.Connect(bus.applied, estimator.GetInputPort("u"))

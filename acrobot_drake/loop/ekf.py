@@ -1,0 +1,240 @@
+"""An extended Kalman filter on the nonlinear acrobot: the estimator for states far from upright.
+
+The steady-state filter (:mod:`acrobot_drake.loop.estimator`) is designed on the upright linear
+model; hanging down that model has gravity the wrong way round, and a swinging acrobot leaves it
+altogether. This filter predicts with the nonlinear model instead (public order, x in rad and
+rad/s, u in N*m, y the two joint angles in rad)::
+
+    x_{k+1} = F(x_k, u_k) + w_k,   w_k ~ N(0, W)     F: ``substeps`` RK4 steps over dt, u held
+    y_k     = C x_k + v_k,         v_k ~ N(0, V)     C = [[1,0,0,0],[0,0,1,0]]
+
+F is :class:`acrobot_drake.nmpc.model.AcrobotModel`'s RK4 step (the analytic model read from
+the URDF plant, tested equal to the MultibodyPlant's dynamics and its Jacobians to Drake's
+AutoDiff plant: not another model), and G = dF/dx its exact Jacobian through the RK4 stages.
+One period::
+
+    predict:  x⁻ = F(x̂, u),  P⁻ = G P G^T + W                          (G at x̂, u)
+    correct:  S = C P⁻ C^T + V,  L = P⁻ C^T S^-1,
+              x̂ = x⁻ + L wrap(y - C x⁻),  P = (I - L C) P⁻ (I - L C)^T + L V L^T  (Joseph form)
+
+V is the encoders' error variance as the scenario states it (``measurement_noise_std``; the
+honest value is noise_std^2 + delta^2 / 12, delta one count: the rounding error is uniform on
+one count). The torque u is the one the plant received on [t_{k-1}, t_k) (after saturation and
+delay), as for the steady-state filter.
+
+Timing is the steady-state filter's (its module docstring): with fresh readings the output at
+t_k is x̂_{k|k} (predict with u_{k-1}, correct with y_k); with one-sample-late readings it is
+x̂_{k|k-1} (correct with y_{k-1}, predict with u_{k-1}). At t_0 there is no prediction: the
+initial estimate and covariance are the prior of t_0 (corrected by y_0 with fresh readings,
+output as they are with late ones).
+
+**Angles.** The model is 2 pi-periodic in q1 and q2, so the filter works on wrapped angles, as
+the rest of the loop does: innovations are wrapped to [-pi, pi] (a reading of -pi + 1 mrad and
+a prediction of pi - 1 mrad differ by 2 mrad, not 2 pi), and the estimate's angles are wrapped
+to [-pi, pi] after every step, so its memory, its output, the swing-up law (energy and PD term
+on wrapped angles) and the balancing controllers (upright at 0) all see one convention. The
+covariance is unaffected by wrapping (a shift by 2 pi has Jacobian I).
+
+**Hand-off.** One filter runs the whole run: there is no switch. The balancing controller, after
+the swing-up hands off, reads the same estimate the swing-up law read. Near the upright, with
+x̂ and u near 0, G tends to the upright zero-order-hold Ad (to RK4's truncation, ~1e-8
+relative here) and P to the steady-state filter's Riccati solution, so the EKF becomes the
+steady-state filter there (a test checks the gain). A switch would need a rule and a handed-over
+covariance, and buys nothing the converged filter does not already do.
+
+**State in the Context.** The estimate (4) and the covariance (16, row-major) are two discrete
+state vectors of :class:`ExtendedKalmanFilterSystem`, both updated at every t_k: a fresh Context
+starts the same run, bit for bit.
+"""
+
+import dataclasses
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from acrobot_drake.nmpc.model import AcrobotModel
+from acrobot_drake.state import ANGLE_INDICES, wrap_angles
+
+#: The measurement matrix (2, 4): the encoders read q1 and q2 of [q1, q1dot, q2, q2dot].
+C_ANGLES: np.ndarray = np.eye(4)[list(ANGLE_INDICES)]
+
+
+def _wrap(angle: np.ndarray) -> np.ndarray:
+    return angle - 2.0 * np.pi * np.round(angle / (2.0 * np.pi))
+
+
+@dataclasses.dataclass(frozen=True)
+class ExtendedKalmanFilter:
+    """The EKF's constants: model, period, noise model, timing. Holds no per-step state.
+
+    Attributes:
+        model: the acrobot (from the URDF plant).
+        dt: sample period, s. substeps: RK4 steps per period in the prediction (>= 1).
+        W: (4, 4) process noise covariance per period, public order (rad^2, rad^2/s^2).
+        V: (2, 2) measurement noise covariance, rad^2.
+        delay_steps: 0 (output x̂_{k|k}) or 1 (output x̂_{k|k-1}, readings one period old).
+    """
+
+    model: AcrobotModel
+    dt: float
+    substeps: int
+    W: np.ndarray
+    V: np.ndarray
+    delay_steps: int
+
+    @classmethod
+    def make(
+        cls,
+        *,
+        dt: float,
+        process_noise_std: np.ndarray,
+        measurement_noise_std: np.ndarray,
+        delay_steps: int,
+        substeps: int = 1,
+        model: AcrobotModel | None = None,
+    ) -> "ExtendedKalmanFilter":
+        """The filter for a period dt (s), per-period process noise std (4,) (rad, rad/s), encoder
+        noise std (2,) (rad, > 0), readings 0 or 1 period late; the model defaults to the URDF's.
+
+        Raises:
+            ValueError: a bad size or value.
+        """
+        w = np.asarray(process_noise_std, dtype=float)
+        v = np.asarray(measurement_noise_std, dtype=float)
+        if w.shape != (4,) or v.shape != (2,) or not np.all(w >= 0) or not np.all(v > 0):
+            raise ValueError(
+                f"process_noise_std must be 4 values >= 0 and measurement_noise_std 2 values > 0, got {w}, {v}"
+            )
+        if delay_steps not in (0, 1):
+            raise ValueError(f"delay_steps must be 0 or 1, got {delay_steps!r}")
+        if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+            raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be a finite period > 0 in s, got {dt!r}")
+        return cls(
+            model=model or AcrobotModel.from_plant(),
+            dt=float(dt),
+            substeps=int(substeps),
+            W=np.diag(w**2),
+            V=np.diag(v**2),
+            delay_steps=int(delay_steps),
+        )
+
+    def propagate(self, x: np.ndarray, u: float) -> tuple[np.ndarray, np.ndarray]:
+        """F(x, u) (4,) and G = dF/dx (4, 4): ``substeps`` RK4 steps of dt / substeps, u (N*m) held."""
+        h = self.dt / self.substeps
+        G = np.eye(4)
+        for _ in range(self.substeps):
+            x, J = self.model.rk4_step_and_jacobians(x, u, h)
+            G = J[:, :4] @ G
+        return x, G
+
+    def predict(self, x: np.ndarray, P: np.ndarray, u: float) -> tuple[np.ndarray, np.ndarray]:
+        """The prior (x⁻ (4,), P⁻ (4, 4)) one period after (x, P) under torque u (N*m)."""
+        x_next, G = self.propagate(x, u)
+        P_next = G @ P @ G.T + self.W
+        return x_next, 0.5 * (P_next + P_next.T)
+
+    def gain(self, P_prior: np.ndarray) -> np.ndarray:
+        """(4, 2) L = P⁻ C^T (C P⁻ C^T + V)^-1, the measurement-update gain for a prior covariance."""
+        S = C_ANGLES @ P_prior @ C_ANGLES.T + self.V
+        return np.linalg.solve(S, C_ANGLES @ P_prior).T  # S and P⁻ are symmetric
+
+    def correct(self, x: np.ndarray, P: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The posterior (x̂ (4,), P (4, 4)) of a prior (x, P) and a reading y (2,), rad."""
+        L = self.gain(P)
+        x_post = x + L @ _wrap(np.asarray(y, dtype=float) - C_ANGLES @ x)
+        I_LC = np.eye(4) - L @ C_ANGLES
+        P_post = I_LC @ P @ I_LC.T + L @ self.V @ L.T
+        return x_post, 0.5 * (P_post + P_post.T)
+
+    def step(
+        self, x: np.ndarray, P: np.ndarray, y: np.ndarray, u_previous: float, *, first: bool = False
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """One filter step at t_k, as the Drake system runs it.
+
+        Args:
+            x, P: the memory: (4,) estimate and (4, 4) covariance of x̂_{k-1|k-1} (delay 0) or
+                x̂_{k-1|k-2} (delay 1); at t_0 the initial estimate and covariance.
+            y: (2,) the reading available at t_k (of t_k for delay 0, of t_{k-1} for delay 1), rad.
+            u_previous: torque applied on [t_{k-1}, t_k), N*m (unused at t_0).
+            first: True at t_0: no prediction (the memory is the prior of t_0); with delay 1
+                no reading exists yet either, so the memory is returned as it is.
+
+        Returns:
+            The estimate used at t_k (4,), angles wrapped, and its covariance (4, 4): x̂_{k|k}
+            or x̂_{k|k-1}; they are also the next step's memory.
+        """
+        x = np.asarray(x, dtype=float)
+        P = np.asarray(P, dtype=float)
+        if self.delay_steps == 0:
+            if not first:
+                x, P = self.predict(x, P, u_previous)
+            x, P = self.correct(x, P, y)
+        elif not first:
+            x, P = self.correct(x, P, y)
+            x, P = self.predict(x, P, u_previous)
+        return wrap_angles(x), P
+
+
+def initial_covariance(initial_std) -> np.ndarray:
+    """(4, 4) diag(initial_std^2): the covariance of the initial estimate's error (rad, rad/s)."""
+    return np.diag(np.asarray(initial_std, dtype=float) ** 2)
+
+
+class ExtendedKalmanFilterSystem(LeafSystem):
+    """The EKF as a Drake system, updated every dt.
+
+    Ports (as :class:`acrobot_drake.loop.estimator.KalmanFilterSystem`'s):
+        input ``y`` (2): the encoder reading available at t_k, [q1, q2], rad.
+        input ``u`` (1): the torque the plant receives, N*m; read at t_k it is that of
+            [t_{k-1}, t_k).
+        output ``x_hat`` (4): the estimate used at t_k, public order (direct feedthrough from
+            ``y`` and ``u``).
+        output ``posterior`` (20): that estimate and its covariance (row-major), computed once per
+            sample (Drake caches an output port's value) and read by ``x_hat`` and the update.
+
+    State: two discrete vectors, the estimate (4) and the covariance (16, row-major), the memory
+    of :meth:`ExtendedKalmanFilter.step`.
+    """
+
+    def __init__(self, *, ekf: ExtendedKalmanFilter, initial_estimate: np.ndarray, initial_std: np.ndarray):
+        """
+        Args:
+            ekf: the filter's constants.
+            initial_estimate: (4,) the estimate before the first reading, public order, rad and rad/s.
+            initial_std: (4,) standard deviations of its error, rad and rad/s (P_0 = diag(std^2)).
+        """
+        super().__init__()
+        self._ekf = ekf
+        self._dt = ekf.dt
+        self._y = self.DeclareVectorInputPort("y", 2)
+        self._u = self.DeclareVectorInputPort("u", 1)
+        self._x_memory = self.DeclareDiscreteState(np.asarray(initial_estimate, dtype=float))
+        self._P_memory = self.DeclareDiscreteState(initial_covariance(initial_std).ravel())
+        self._posterior = self.DeclareVectorOutputPort("posterior", 20, self._calc_posterior)
+        self.DeclareVectorOutputPort("x_hat", 4, self._calc_estimate)
+        self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self._dt, offset_sec=0.0, update=self._update)
+
+    @property
+    def ekf(self) -> ExtendedKalmanFilter:
+        return self._ekf
+
+    def set_initial_estimate(self, context, initial_estimate: np.ndarray) -> None:
+        """Starts this filter's run in ``context`` (its own) from another initial estimate (4,)."""
+        context.get_mutable_discrete_state(self._x_memory).SetFromVector(np.asarray(initial_estimate, dtype=float))
+
+    def _calc_posterior(self, context, output: BasicVector) -> None:
+        x = context.get_discrete_state(self._x_memory).get_value()
+        P = context.get_discrete_state(self._P_memory).get_value().reshape(4, 4)
+        first = round(context.get_time() / self._dt) == 0
+        x, P = self._ekf.step(x, P, self._y.Eval(context), float(self._u.Eval(context)[0]), first=first)
+        output.SetFromVector(np.concatenate([x, P.ravel()]))
+
+    def _calc_estimate(self, context, output: BasicVector) -> None:
+        output.SetFromVector(self._posterior.Eval(context)[:4])
+
+    def _update(self, context, discrete_state) -> None:
+        posterior = self._posterior.Eval(context)
+        discrete_state.get_mutable_vector(self._x_memory).SetFromVector(posterior[:4])
+        discrete_state.get_mutable_vector(self._P_memory).SetFromVector(posterior[4:])
