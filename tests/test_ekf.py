@@ -1,0 +1,224 @@
+"""The extended Kalman filter (estimator.kind: ekf): its limit at the upright, its consistency
+along a seeded swing-up, determinism from a fresh Context, and its config's validation."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from acrobot_drake.checks import ScenarioError
+from acrobot_drake.comparison import prepare
+from acrobot_drake.linearization import upright_linear_model
+from acrobot_drake.loop import build, run
+from acrobot_drake.loop.ekf import ExtendedKalmanFilter, initial_covariance
+from acrobot_drake.loop.estimator import design_kalman
+from acrobot_drake.scenario import load_scenario, merge_yaml, validate
+from acrobot_drake.state import wrap_angles
+from tests.logs_equal import assert_same_logs
+
+SCENARIO = "swing-up-encoders"
+
+
+def _noise(scenario):
+    cfg = scenario.estimator
+    return np.asarray(cfg.process_noise_std, dtype=float), np.asarray(cfg.measurement_noise_std, dtype=float)
+
+
+def _ekf(scenario, delay_steps=None, substeps=None) -> ExtendedKalmanFilter:
+    w, v = _noise(scenario)
+    return ExtendedKalmanFilter.make(
+        dt=scenario.dt,
+        process_noise_std=w,
+        measurement_noise_std=v,
+        delay_steps=scenario.sensors.delay_steps if delay_steps is None else delay_steps,
+        substeps=scenario.estimator.substeps if substeps is None else substeps,
+    )
+
+
+def _run(scenario, controller="swingup_lqr"):
+    scenario = dataclasses.replace(scenario, controllers=[controller])
+    scenario, _, controllers = prepare(scenario)
+    built = build(scenario=scenario, controller=controllers[controller])
+    return scenario, built, run(built, scenario=scenario)
+
+
+def _replay(ekf: ExtendedKalmanFilter, scenario, trajectory):
+    """The filter run offline on a trajectory's logged readings and applied torques: (K, 4), (K, 4, 4)."""
+    x = np.asarray(scenario.estimator.initial_estimate, dtype=float)
+    P = initial_covariance(scenario.estimator.initial_std)
+    xs, Ps = [], []
+    for k, y in enumerate(trajectory.signals["y"]):
+        x, P = ekf.step(x, P, y, trajectory.u[k - 1] if k else 0.0, first=k == 0)
+        xs.append(x)
+        Ps.append(P)
+    return np.array(xs), np.array(Ps)
+
+
+@pytest.mark.parametrize("delay_steps", [0, 1], ids=["current-estimate", "predictor"])
+def test_gain_at_the_upright_converges_to_the_steady_state_kalman_gain(delay_steps):
+    scenario = load_scenario("encoders")
+    w, v = _noise(scenario)
+    steady = design_kalman(
+        model=upright_linear_model(scenario.dt), process_noise_std=w, measurement_noise_std=v, delay_steps=delay_steps
+    )
+    ekf = _ekf(scenario, delay_steps=delay_steps, substeps=1)
+    # At the upright fixed point (x̂ = 0, u = 0, readings 0) the EKF's covariance recursion is the
+    # Riccati recursion of its Jacobian G; from a wide P_0 it converges in well under 3000 steps
+    # (the error dynamics' spectral radius is 0.96 per step).
+    x, P = np.zeros(4), initial_covariance([0.05] * 4)
+    for k in range(3000):
+        x, P = ekf.step(x, P, np.zeros(2), 0.0, first=k == 0)
+    np.testing.assert_array_equal(x, np.zeros(4))  # the upright at rest is a fixed point of the filter
+    P_prior = ekf.predict(x, P, 0.0)[1] if delay_steps == 0 else P
+    # G is RK4's Jacobian over one period, Ad the exact zero-order hold e^{A dt}: they differ by
+    # RK4's truncation, 3.3e-8 relative here, and the gains by 7.4e-8 (measured). 1e-6 leaves
+    # room for rounding; a wrong model (the hanging linearisation, a sign) is off by O(1).
+    _, G = ekf.propagate(np.zeros(4), 0.0)
+    np.testing.assert_allclose(G, steady.Ad, rtol=0, atol=1e-6 * np.abs(steady.Ad).max())
+    np.testing.assert_allclose(ekf.gain(P_prior), steady.L, rtol=0, atol=1e-6 * np.abs(steady.L).max())
+    # The output's covariance is the steady-state filter's error covariance, to the same tolerance.
+    np.testing.assert_allclose(P, steady.error_covariance, rtol=0, atol=1e-6 * np.abs(steady.error_covariance).max())
+
+
+def test_prediction_jacobian_with_substeps_equals_finite_differences():
+    ekf = _ekf(load_scenario(SCENARIO), substeps=3)
+    x, u = np.array([2.5, -3.0, 0.7, 6.0]), 2.0  # a swinging state, far from upright
+    _, G = ekf.propagate(x, u)
+    h = 1e-6
+    G_fd = np.column_stack(
+        [(ekf.propagate(x + h * e, u)[0] - ekf.propagate(x - h * e, u)[0]) / (2 * h) for e in np.eye(4)]
+    )
+    # Central differences of step 1e-6 on an O(1) map: truncation ~1e-12 times the third
+    # derivative, rounding ~1e-16 / 1e-6 = 1e-10; 1e-7 bounds both with margin.
+    np.testing.assert_allclose(G, G_fd, rtol=0, atol=1e-7)
+    # Three substeps of dt/3 match the finer model better than one step, not identically.
+    one = _ekf(load_scenario(SCENARIO), substeps=1).propagate(x, u)[0]
+    fine = _ekf(load_scenario(SCENARIO), substeps=30).propagate(x, u)[0]
+    assert np.abs(ekf.propagate(x, u)[0] - fine).max() < np.abs(one - fine).max()
+
+
+def test_angles_wrap_across_pi():
+    # Hanging near q1 = pi: a reading just past -pi and a prior just below pi are 2 mrad
+    # apart, and the correction moves the estimate by a fraction of 2 mrad, not of 2 pi.
+    ekf = _ekf(load_scenario(SCENARIO))
+    P = initial_covariance([0.05] * 4)
+    x = np.array([np.pi - 1e-3, 0.0, 0.0, 0.0])
+    x_post, _ = ekf.step(x, P, np.array([-np.pi + 1e-3, 0.0]), 0.0, first=True)
+    assert abs(wrap_angles(x_post - np.array([np.pi + 1e-3, 0, 0, 0]))[0]) < 1e-4
+    assert -np.pi <= x_post[0] <= np.pi
+
+
+@pytest.fixture(scope="module")
+def swing():
+    """One seeded 30 s swing-up with encoders and the EKF (the shipped scenario)."""
+    scenario, _, trajectory = _run(load_scenario(SCENARIO))
+    return scenario, trajectory
+
+
+@pytest.mark.slow
+def test_swing_up_with_the_ekf_hands_off_and_balances(swing):
+    from acrobot_drake.results.metrics import balanced
+
+    scenario, trajectory = swing
+    mode = trajectory.signals["mode"].ravel()
+    assert mode[0] == 0 and mode[-1] == 1, "the swing-up hands off to the balancing controller"
+    assert balanced(trajectory, dt=scenario.dt), "the true state ends balanced"
+    # The logged estimate is the filter run on the logged readings and applied torques.
+    x_hat, _ = _replay(_ekf(scenario), scenario, trajectory)
+    np.testing.assert_array_equal(x_hat, trajectory.signals["x_hat"])
+
+
+@pytest.mark.slow
+def test_ekf_error_is_consistent_with_its_covariance_along_the_swing(swing):
+    scenario, trajectory = swing
+    _, P = _replay(_ekf(scenario), scenario, trajectory)
+    e = wrap_angles(trajectory.x - trajectory.signals["x_hat"])
+    mode = trajectory.signals["mode"].ravel()
+    nees = np.einsum("ki,kij,kj->k", e, np.linalg.inv(P), e)
+    for phase, rows in (("swing-up", mode == 0), ("balance", mode == 1)):
+        rows = rows & (np.arange(len(mode)) >= 50)  # past the first 0.5 s of P_0's transient
+        # For a consistent filter e^T P^-1 e is chi-square with 4 degrees of freedom: mean 4.
+        # The errors are autocorrelated and the filter is conservative by design (W is a margin:
+        # the simulated plant has no process noise), measured 1.6 (swing-up) and 1.8 (balance);
+        # an overconfident filter (here, the upright one swinging) is off by orders of magnitude.
+        assert 1.0 <= nees[rows].mean() <= 6.0, f"{phase}: mean NEES {nees[rows].mean():.3f}"
+        # The chi-square(4) 99.9% quantile is 18.47: beyond it in at most 1% of the steps.
+        assert (nees[rows] > 18.47).mean() <= 0.01, phase
+        # Per coordinate, the RMS error against the filter's own predicted std: measured
+        # 0.47-0.94; within [0.3, 1.5] allows the design margin and no overconfidence.
+        ratio = np.sqrt((e[rows] ** 2).mean(0)) / np.sqrt(np.einsum("kii->ki", P[rows]).mean(0))
+        assert np.all((ratio >= 0.3) & (ratio <= 1.5)), f"{phase}: RMS / predicted std {ratio}"
+    # The steady-state filter on the same readings: off by orders of magnitude while swinging.
+    cfg = scenario.estimator
+    steady = design_kalman(
+        model=upright_linear_model(scenario.dt),
+        process_noise_std=np.asarray(cfg.process_noise_std),
+        measurement_noise_std=np.asarray(cfg.measurement_noise_std),
+        delay_steps=0,
+    )
+    memory, e_steady = steady.initial_memory(np.asarray(cfg.initial_estimate)), []
+    for k, y in enumerate(trajectory.signals["y"]):
+        memory = steady.step(memory, y, trajectory.u[k - 1] if k else 0.0, first=k == 0)
+        e_steady.append(wrap_angles(trajectory.x[k] - memory))
+    swinging = mode == 0
+    rms_steady = np.sqrt((np.array(e_steady)[swinging] ** 2).mean(0))
+    rms_ekf = np.sqrt((e[swinging] ** 2).mean(0))
+    assert np.all(rms_steady > 100 * rms_ekf), (rms_steady, rms_ekf)
+
+
+def test_same_seed_same_bits_from_a_fresh_context():
+    short = dataclasses.replace(load_scenario(SCENARIO), duration=2.0)
+    scenario, built, first = _run(short)
+    # The covariance is discrete state in the Context: a second run of the same diagram starts
+    # from the initial covariance again, not from where the first run left it.
+    assert_same_logs(first, run(built, scenario=scenario))
+    # A diagram built anew gives the same bits.
+    assert_same_logs(first, _run(short)[2])
+    # Another noise seed: other readings, so another estimate.
+    other = run(built, scenario=dataclasses.replace(scenario, seed=scenario.seed + 1))
+    assert not np.array_equal(other.signals["y"], first.signals["y"])
+    assert not np.array_equal(other.signals["x_hat"], first.signals["x_hat"])
+    # And back: the first seed's run again, bit for bit.
+    assert_same_logs(first, run(built, scenario=scenario))
+    # The filter's memory is the estimate (4) and covariance (16), declared in the Context.
+    context = built.diagram.CreateDefaultContext()
+    kalman = built.loop.systems["kalman_filter"]
+    sub = kalman.GetMyContextFromRoot(context)
+    assert sub.num_discrete_state_groups() == 2
+    np.testing.assert_array_equal(sub.get_discrete_state(0).get_value(), scenario.estimator.initial_estimate)
+    np.testing.assert_array_equal(
+        sub.get_discrete_state(1).get_value(), initial_covariance(scenario.estimator.initial_std).ravel()
+    )
+
+
+@pytest.mark.parametrize(
+    "text, field",
+    [
+        ("{estimator: {kind: ukf}}", "estimator.kind"),
+        ("{estimator: {kind: ekf, initial_std: [0.1, 0.1, 0.1]}}", "estimator.initial_std"),
+        ("{estimator: {kind: ekf, initial_std: [0.1, -0.1, 0.1, 0.1]}}", "estimator.initial_std"),
+        ("{estimator: {kind: ekf, substeps: 0}}", "estimator.substeps"),
+        # The YAML loader rejects a float for an int field itself, naming the key.
+        ("{estimator: {kind: ekf, substeps: 1.5}}", "substeps"),
+        ("{estimator: {kind: ekf, measurement_noise_std: [0.0, 1.0e-3]}}", "estimator.measurement_noise_std"),
+        (
+            "{estimator: {kind: ekf, process_noise_std: [1.0e-6, -3.0e-4, 1.0e-6, 3.0e-4]}}",
+            "estimator.process_noise_std",
+        ),
+        # Settings of the EKF with the steady-state filter would silently do nothing.
+        ("{estimator: {kind: steady_state, substeps: 4}}", "estimator.substeps"),
+        ("{estimator: {kind: steady_state, initial_std: [0.1, 0.1, 0.1, 0.1]}}", "estimator.initial_std"),
+    ],
+)
+def test_bad_ekf_config_is_rejected_naming_the_field(text, field):
+    with pytest.raises(ScenarioError, match=field.replace(".", r"\.")):
+        validate(merge_yaml(load_scenario(SCENARIO), text))
+
+
+def test_default_estimator_is_the_steady_state_filter():
+    from acrobot_drake.loop.estimator import KalmanFilterSystem
+
+    scenario = load_scenario("encoders")
+    assert scenario.estimator.kind == "steady_state"
+    scenario, built, _ = _run(dataclasses.replace(scenario, duration=0.05), controller="lqr")
+    assert isinstance(built.loop.systems["kalman_filter"], KalmanFilterSystem)
