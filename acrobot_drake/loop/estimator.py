@@ -28,6 +28,10 @@ u_{k-1} is the torque the plant actually received on [t_{k-1}, t_k): the
 saturated, possibly delayed motor torque, never the controller's request.
 Innovations y - C x̂ are wrapped to [-pi, pi], and so are the estimate's angles.
 
+With ``estimator.kind: ekf`` the filter is instead the extended Kalman filter
+on the nonlinear model (:mod:`acrobot_drake.loop.ekf`), with the same noise
+model, ports and timing; this module's :class:`OutputFeedback` wires either.
+
 In the Drake diagram the filter is :class:`KalmanFilterSystem`: its discrete
 state is updated at t_k, and its output is computed from that state and its
 inputs (direct feedthrough from ``y`` and ``u``), so that the controller's
@@ -289,7 +293,10 @@ class KalmanFilterSystem(LeafSystem):
 class OutputFeedback(LoopFeature):
     """Scenario fields ``sensors`` and ``estimator``: with ``estimator.enabled``,
     the controller sees the Kalman filter's estimate built from the encoders
-    (and the torque the plant received) instead of the true state.
+    (and the torque the plant received) instead of the true state: the
+    steady-state filter (``estimator.kind: steady_state``, the default) or the
+    extended Kalman filter (``ekf``, :mod:`acrobot_drake.loop.ekf`), either
+    added as the system ``kalman_filter``.
 
     Logs ``x_hat`` (CSV columns ``q1_hat`` .. ``q2dot_hat``) and ``y`` (the
     reading the filter used at t_k, columns ``y_q1``, ``y_q2``; with one-sample-
