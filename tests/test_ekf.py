@@ -166,6 +166,26 @@ def test_ekf_error_is_consistent_with_its_covariance_along_the_swing(swing):
     assert np.all(rms_steady > 100 * rms_ekf), (rms_steady, rms_ekf)
 
 
+@pytest.mark.parametrize("delay_steps", [0, 1], ids=["current-estimate", "predictor"])
+def test_logged_estimate_is_the_filter_on_the_logged_readings_and_applied_torques(delay_steps):
+    # 1 s of swing-up from hanging: far from upright, the motor at its limit part of the time.
+    scenario = merge_yaml(load_scenario(SCENARIO), f"{{duration: 1.0, sensors: {{delay_steps: {delay_steps}}}}}")
+    scenario, _, trajectory = _run(scenario)
+    x_hat, _ = _replay(_ekf(scenario), scenario, trajectory)
+    # The same operations on the same data: equal bit for bit.
+    np.testing.assert_array_equal(x_hat, trajectory.signals["x_hat"])
+    if delay_steps == 1:
+        # No reading exists at t_0: the estimate there is the initial estimate itself.
+        np.testing.assert_array_equal(trajectory.signals["x_hat"][0], scenario.estimator.initial_estimate)
+    # Hanging and swinging, the estimate tracks the angles to about one encoder count (1.5 mrad;
+    # measured max 0.95 mrad here with fresh readings, 1.2 mrad with late ones, 2.0 mrad over a
+    # whole 30 s swing of another seed). 1e-2 rad is a wide margin; the upright filter is off by
+    # ~1 rad. With
+    # late readings row 0 is the initial estimate, 0.03 rad from x0 by construction: skipped.
+    e = wrap_angles(trajectory.x - trajectory.signals["x_hat"])[delay_steps:, [0, 2]]
+    assert np.abs(e).max() < 1e-2
+
+
 def test_same_seed_same_bits_from_a_fresh_context():
     short = dataclasses.replace(load_scenario(SCENARIO), duration=2.0)
     scenario, built, first = _run(short)
