@@ -232,7 +232,7 @@ def test_a_solver_failure_returns_a_flag_never_an_unchecked_plan(design, monkeyp
     x, _, _ = _long_saturated_state(make_qp(design, 3.0))
     qp = make_qp(design, 3.0, max_pdas_iterations=1, max_run_iterations=1)
     monkeypatch.setattr(qp, "_daqp_working_set", lambda x0, f: None)
-    monkeypatch.setattr(qp, "_switch_search", lambda x0, first, tail: (None, 1))
+    monkeypatch.setattr(qp, "_switch_search", lambda x0, first, tail: (None, 1, None))
     U, working, info = qp.solve(x)
     assert U is None and info.fallback and not working.any()
     monkeypatch.undo()

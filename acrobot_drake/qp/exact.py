@@ -77,6 +77,12 @@ _NX = 4
 #: Status codes of the compiled loops.
 _CERTIFIED, _MAX_ITER, _CYCLE, _INEXACT = 1, -1, -2, -3
 
+#: At most this many free steps are refined by Newton's method in the certificate (:func:`_certify`).
+_MAX_STIFF = 8
+#: The certificate refines a plan whose multipliers alone fail only if the worst is below this (relative, as
+#: ``tol_dual``): a rounding-level error propagated from a stiff free step; a larger one is a wrong working set.
+_REFINE_DUAL = 1e-6
+
 _STATUS_TEXT = {
     _MAX_ITER: "iteration cap",
     _CYCLE: "working set repeated",
@@ -199,6 +205,178 @@ def _riccati(A, B, K, Ac, w, x0, working, limit, top, Ps, ps, U, G, bb, hh):  # 
             x[i] = xn[i]
 
 
+def _run_tables(A: np.ndarray, B: np.ndarray, K: np.ndarray, w: float, N: int) -> np.ndarray:
+    """The constants that let :func:`_riccati_runs` cross a run of m held steps in one step, (N + 1, 4, 10).
+
+    Per m = 0 .. N: [:, :, 0:4] = A^m; [:, :, 4:8] = M_m = sum_{j<m} (A^T)^j w K K^T A^j (the cost-to-go's
+    matrix after m held steps from zero); [:, :, 8] = g_m = sum_{j<m} A^j B (the state's response to m held
+    inputs of 1 N*m); [:, :, 9] = q_m, the cost-to-go's vector after m held steps at 1 N*m from zero
+    (q_{m+1} = A^T (M_m B + q_m) + w K).
+    """
+    n = A.shape[0]
+    out = np.zeros((N + 1, n, 2 * n + 2))
+    power = np.eye(n)
+    M = np.zeros((n, n))
+    g = np.zeros(n)
+    q = np.zeros(n)
+    for m in range(N + 1):
+        out[m, :, 0:n] = power
+        out[m, :, n : 2 * n] = M
+        out[m, :, 2 * n] = g
+        out[m, :, 2 * n + 1] = q
+        q = A.T @ (M @ B + q) + w * K
+        M = A.T @ M @ A + w * np.outer(K, K)
+        M = 0.5 * (M + M.T)
+        g = g + power @ B
+        power = A @ power
+    return out
+
+
+@njit(cache=True)
+def _riccati_runs(A, B, K, Ac, w, x0, working, limit, tables, F, U, G, bb, hh):  # pragma: no cover - compiled
+    """The plan U (N,) of :func:`_riccati` (held inputs at +-limit, free ones optimal), crossing every run of
+    held steps in one step with the constants of :func:`_run_tables`: O(free steps + runs), not O(N).
+
+    Over a run of m steps held at c, from the cost-to-go (P, p) after it: P <- (A^m)^T P A^m + M_m,
+    p <- (A^m)^T (P g_m c + p) + c q_m. The forward pass goes step by step (see there). After the last held step
+    the plan is the LQR's, u_k = -K x_k. Free steps as in :func:`_riccati` (G, bb, hh are written only there).
+    ``F`` is unused (kept for the signature).
+    """
+    N = working.shape[0]
+    n = _NX
+    last = -1
+    for k in range(N - 1, -1, -1):
+        if working[k] != 0:
+            last = k
+            break
+    P = np.zeros((n, n))
+    p = np.zeros(n)
+    Pn = np.empty((n, n))
+    pn = np.empty(n)
+    T = np.empty((n, n))
+    PB = np.empty(n)
+    g = np.empty(n)
+    t1 = np.empty(n)
+    k = last
+    while k >= 0:
+        s = working[k]
+        if s != 0:
+            a = k
+            while a > 0 and working[a - 1] == s:
+                a -= 1
+            m = k - a + 1
+            c = s * limit
+            Am = tables[m, :, 0:n]
+            # t1 = P g_m c + p
+            for i in range(n):
+                t = p[i]
+                for j in range(n):
+                    t += P[i, j] * tables[m, j, 2 * n] * c
+                t1[i] = t
+            for i in range(n):
+                for j in range(n):
+                    t = 0.0
+                    for l in range(n):
+                        t += P[i, l] * Am[l, j]
+                    T[i, j] = t
+            for i in range(n):
+                for j in range(i, n):
+                    t = tables[m, i, n + j]
+                    for l in range(n):
+                        t += Am[l, i] * T[l, j]
+                    Pn[i, j] = t
+                    Pn[j, i] = t
+            for i in range(n):
+                t = c * tables[m, i, 2 * n + 1]
+                for l in range(n):
+                    t += Am[l, i] * t1[l]
+                pn[i] = t
+            k = a - 1
+        else:
+            for i in range(n):
+                t = 0.0
+                for j in range(n):
+                    t += P[i, j] * B[j]
+                PB[i] = t
+            h = w
+            b = 0.0
+            for i in range(n):
+                h += B[i] * PB[i]
+                b += B[i] * p[i]
+            for j in range(n):
+                t = 0.0
+                for l in range(n):
+                    t += PB[l] * Ac[l, j]
+                g[j] = t
+                G[k, j] = t
+            bb[k] = b
+            hh[k] = h
+            for i in range(n):
+                for j in range(n):
+                    t = 0.0
+                    for l in range(n):
+                        t += P[i, l] * Ac[l, j]
+                    T[i, j] = t
+            for i in range(n):
+                for j in range(i, n):
+                    t = -g[i] * g[j] / h
+                    for l in range(n):
+                        t += Ac[l, i] * T[l, j]
+                    Pn[i, j] = t
+                    Pn[j, i] = t
+            for i in range(n):
+                t = -g[i] * b / h
+                for l in range(n):
+                    t += Ac[l, i] * p[l]
+                pn[i] = t
+            k -= 1
+        for i in range(n):
+            p[i] = pn[i]
+            for j in range(n):
+                P[i, j] = Pn[i, j]
+    x = x0.copy()
+    xn = np.empty(n)
+    k = 0
+    while k < N:
+        s = working[k]
+        if s != 0:
+            # Step by step, as the certificate's rollout does: a jump x <- A^m x + g_m c would differ from it by
+            # rounding, which the unstable A amplifies over a long free tail (by ~1e21 over 800 steps).
+            u = s * limit
+            U[k] = u
+            for i in range(n):
+                t = B[i] * u
+                for j in range(n):
+                    t += A[i, j] * x[j]
+                xn[i] = t
+            for i in range(n):
+                x[i] = xn[i]
+            k += 1
+        else:
+            Kx = 0.0
+            for i in range(n):
+                Kx += K[i] * x[i]
+            if k > last:
+                # The LQR tail, rolled out step by step: u_k = -K x_k of the same x that the certificate's rollout
+                # (through the unstable A) recomputes, so v_k = 0 exactly (u_{k+j} = F_j x_k would differ by
+                # rounding, which that rollout amplifies by ~1e21 over 800 steps).
+                u = -Kx
+            else:
+                t = bb[k]
+                for i in range(n):
+                    t += G[k, i] * x[i]
+                u = -t / hh[k] - Kx
+            U[k] = u
+            for i in range(n):
+                t = B[i] * u
+                for j in range(n):
+                    t += A[i, j] * x[j]
+                xn[i] = t
+            for i in range(n):
+                x[i] = xn[i]
+            k += 1
+
+
 @njit(cache=True)
 def _kkt(A, B, K, w, x0, U, working, limit, grad, scale):  # pragma: no cover - compiled
     """The full QP's KKT residuals of the plan U under the working set (independent of the recursion).
@@ -280,6 +458,107 @@ def _kkt(A, B, K, w, x0, U, working, limit, grad, scale):  # pragma: no cover - 
 
 
 @njit(cache=True)
+def _certify(A, B, K, w, x0, U, working, limit, tol_p, tol_s, tol_d, grad, scale):  # pragma: no cover - compiled
+    """The KKT residuals of :func:`_kkt`, refined by Newton's method on a few free steps where rounding alone
+    fails them (see :meth:`ExactMpcQp.kkt`); ``grad`` and ``scale`` then hold the refined gradient.
+
+    Returns:
+        (primal, stationarity, dual, step): step = max |d| N*m of the Newton step (0 without refinement, inf
+        when more than :data:`_MAX_STIFF` free steps would need it).
+    """
+    primal, stat, dual = _kkt(A, B, K, w, x0, U, working, limit, grad, scale)
+    if primal > tol_p or (stat <= tol_s and dual <= tol_d):
+        return primal, stat, dual, 0.0
+    if stat <= tol_s and dual > _REFINE_DUAL:
+        return primal, stat, dual, 0.0
+    N = U.shape[0]
+    stiff = np.empty(_MAX_STIFF, dtype=np.int64)
+    m = 0
+    for k in range(N):
+        if working[k] == 0 and abs(grad[k]) > tol_s * scale[k]:
+            if m == _MAX_STIFF:
+                return primal, stat, dual, np.inf
+            stiff[m] = k
+            m += 1
+    if m == 0:
+        # Only multipliers fail: refine on the free steps with the largest relative gradients.
+        nfree = 0
+        for k in range(N):
+            if working[k] == 0:
+                nfree += 1
+        if nfree == 0:
+            return primal, stat, dual, 0.0
+        free = np.empty(nfree, dtype=np.int64)
+        rel = np.empty(nfree)
+        i = 0
+        for k in range(N):
+            if working[k] == 0:
+                free[i] = k
+                rel[i] = -abs(grad[k]) / scale[k]
+                i += 1
+        order = np.argsort(rel)
+        m = min(nfree, _MAX_STIFF)
+        chosen = np.sort(free[order[:m]])
+        for i in range(m):
+            stiff[i] = chosen[i]
+    columns = np.empty((m, N))
+    col_scale = np.empty(N)
+    zeros_x = np.zeros(_NX)
+    zeros_w = np.zeros(N, dtype=np.int8)
+    unit = np.zeros(N)
+    for i in range(m):
+        unit[stiff[i]] = 1.0
+        _kkt(A, B, K, w, zeros_x, unit, zeros_w, np.inf, columns[i], col_scale)
+        unit[stiff[i]] = 0.0
+    H = np.empty((m, m))
+    rhs = np.empty(m)
+    for i in range(m):
+        rhs[i] = -grad[stiff[i]]
+        for j in range(m):
+            H[i, j] = columns[j, stiff[i]]
+    d = np.linalg.solve(H, rhs)
+    step = 0.0
+    for i in range(m):
+        e = abs(U[stiff[i]] + d[i]) - limit
+        if e > primal:
+            primal = e
+        if abs(d[i]) > step:
+            step = abs(d[i])
+    stat = 0.0
+    dual = 0.0
+    for k in range(N):
+        g = grad[k]
+        sc = scale[k]
+        for i in range(m):
+            g += d[i] * columns[i, k]
+            sc += abs(d[i]) * abs(columns[i, k])
+        grad[k] = g
+        scale[k] = sc
+        r = g / sc
+        if working[k] == 0:
+            if abs(r) > stat:
+                stat = abs(r)
+        elif working[k] * r > dual:
+            dual = working[k] * r
+    return primal, stat, dual, step
+
+
+@njit(cache=True)
+def _saturated(A, B, K, w, x0, limit, first, tol_p, tol_s, tol_d, U, working, grad, scale):  # pragma: no cover
+    """The whole horizon held at ``first`` * limit, then at the other bound: the sign that certifies (0 if none),
+    with its residuals; U and working hold that plan (compiled: one call for both certificates)."""
+    N = U.shape[0]
+    for sign in (first, -first):
+        for k in range(N):
+            U[k] = sign * limit
+            working[k] = sign
+        primal, stat, dual, step = _certify(A, B, K, w, x0, U, working, limit, tol_p, tol_s, tol_d, grad, scale)
+        if primal <= tol_p and stat <= tol_s and dual <= tol_d and step <= tol_p:
+            return sign, primal, stat, dual, step
+    return 0, primal, stat, dual, step
+
+
+@njit(cache=True)
 def _active_set(
     A,
     B,
@@ -294,8 +573,8 @@ def _active_set(
     tol_p,
     tol_s,
     tol_d,
-    Ps,
-    ps,
+    tables,
+    F,
     U,
     G,
     bb,
@@ -313,36 +592,37 @@ def _active_set(
     repeated W.
 
     Returns:
-        (status, iterations, primal, stationarity, dual): status 1 when U is certified.
+        (status, iterations, primal, stationarity, dual, step): status 1 when U is certified (see :func:`_certify`).
     """
     N = working.shape[0]
     primal = np.inf
     stat = np.inf
     dual = np.inf
+    step = np.inf
+    hashes = np.empty(max_iter, dtype=np.int64)
     for it in range(max_iter):
+        code = 0
+        for k in range(N):
+            code = code * 3 + working[k] + 1  # wraps around: a fingerprint, compared before the full sets
+        hashes[it] = code
         for h in range(it):
+            if hashes[h] != code:
+                continue
             same = True
             for k in range(N):
                 if history[h, k] != working[k]:
                     same = False
                     break
             if same:
-                return _CYCLE, it, primal, stat, dual
-        top = N - 1
-        if it > 0:
-            top = -1
-            for k in range(N - 1, -1, -1):
-                if history[it - 1, k] != working[k]:
-                    top = k
-                    break
+                return _CYCLE, it, primal, stat, dual, step
         for k in range(N):
             history[it, k] = working[k]
-        _riccati(A, B, K, Ac, w, x0, working, limit, top, Ps, ps, U, G, bb, hh)
-        primal, stat, dual = _kkt(A, B, K, w, x0, U, working, limit, grad, scale)
-        if primal <= tol_p and stat <= tol_s and dual <= tol_d:
-            return _CERTIFIED, it + 1, primal, stat, dual
+        _riccati_runs(A, B, K, Ac, w, x0, working, limit, tables, F, U, G, bb, hh)
+        primal, stat, dual, step = _certify(A, B, K, w, x0, U, working, limit, tol_p, tol_s, tol_d, grad, scale)
+        if primal <= tol_p and stat <= tol_s and dual <= tol_d and step <= tol_p:
+            return _CERTIFIED, it + 1, primal, stat, dual, step
         if stat > tol_s:
-            return _INEXACT, it + 1, primal, stat, dual
+            return _INEXACT, it + 1, primal, stat, dual, step
         k = 0
         while k < N:
             s = working[k]
@@ -369,7 +649,70 @@ def _active_set(
                 if worst >= 0:
                     working[worst] = 0
                 k = j
-    return _MAX_ITER, max_iter, primal, stat, dual
+    return _MAX_ITER, max_iter, primal, stat, dual, step
+
+
+@njit(cache=True)
+def _switch_search(
+    A, B, K, Ac, w, x0, limit, first, tail, tol_p, tol_s, tol_d, tables, F, U, G, bb, hh, grad, scale, working, closest
+):  # pragma: no cover - compiled
+    """The one-switch search of :meth:`ExactMpcQp._switch_search`, compiled.
+
+    Returns:
+        (found, probes, has_closest): found True when ``U`` and ``working`` hold a certified plan (residuals in
+        the last return values), ``closest`` the working set of the best in-bounds probe when has_closest.
+    """
+    N = working.shape[0]
+    probes = 0
+    best = N + 1
+    lo = 0
+    hi = N - 1
+    primal = stat = dual = step = np.inf
+    while lo <= hi:
+        b = (lo + hi) // 2
+        for k in range(N):
+            working[k] = first if k < b else tail
+        working[b] = 0
+        _riccati_runs(A, B, K, Ac, w, x0, working, limit, tables, F, U, G, bb, hh)
+        primal, stat, dual, step = _certify(A, B, K, w, x0, U, working, limit, tol_p, tol_s, tol_d, grad, scale)
+        probes += 1
+        if primal <= tol_p and stat <= tol_s and dual <= tol_d and step <= tol_p:
+            return True, probes, best <= N, primal, stat, dual, step
+        beyond_first = first * U[b] > limit + tol_p
+        beyond_second = tail != 0 and tail * U[b] > limit + tol_p
+        if beyond_first or beyond_second:
+            if tail != 0:
+                # The switch may have no free step: hold step b at the bound it crossed.
+                working[b] = first if beyond_first else tail
+                _riccati_runs(A, B, K, Ac, w, x0, working, limit, tables, F, U, G, bb, hh)
+                primal, stat, dual, step = _certify(A, B, K, w, x0, U, working, limit, tol_p, tol_s, tol_d, grad, scale)
+                probes += 1
+                if primal <= tol_p and stat <= tol_s and dual <= tol_d and step <= tol_p:
+                    return True, probes, best <= N, primal, stat, dual, step
+            direction = 1 if beyond_first else -1
+        else:
+            count = 0
+            later = False
+            earlier = False
+            for k in range(N):
+                if working[k] * grad[k] > tol_d * scale[k]:
+                    count += 1
+                    if k > b:
+                        later = True
+                    elif k < b:
+                        earlier = True
+            if count < best:
+                best = count
+                for k in range(N):
+                    closest[k] = working[k]
+            if later == earlier:
+                break
+            direction = 1 if later else -1
+        if direction > 0:
+            lo = b + 1
+        else:
+            hi = b - 1
+    return False, probes, best <= N, primal, stat, dual, step
 
 
 _COMPILED = []
@@ -384,13 +727,17 @@ def _compile() -> None:
     x0 = np.zeros(_NX)
     working = np.array([1, 0], dtype=np.int8)
     U, G, bb, hh, grad, scale = np.empty(2), np.empty((2, _NX)), np.empty(2), np.empty(2), np.empty(2), np.empty(2)
-    Ps, ps = np.zeros((3, _NX, _NX)), np.zeros((3, _NX))
-    _riccati(A, B, K, A, 1.0, x0, working, 1.0, 1, Ps, ps, U, G, bb, hh)
+    tables, F = _run_tables(A, B, K, 1.0, 2), np.zeros((2, _NX))
+    _riccati_runs(A, B, K, A, 1.0, x0, working, 1.0, tables, F, U, G, bb, hh)
     _kkt(A, B, K, 1.0, x0, U, working, 1.0, grad, scale)
-    history = np.empty((1, 2), dtype=np.int8)
-    _active_set(
-        A, B, K, A, 1.0, x0, working, 1.0, 1, True, 1e-9, 1e-7, 1e-9, Ps, ps, U, G, bb, hh, grad, scale, history
+    _certify(A, B, K, 1.0, x0, U, working, 1.0, 1e-9, 1e-7, 1e-9, grad, scale)
+    _saturated(A, B, K, 1.0, x0, 1.0, 1, 1e-9, 1e-7, 1e-9, U.copy(), working.copy(), grad, scale)
+    tol = (1e-9, 1e-7, 1e-9)
+    _switch_search(
+        A, B, K, A, 1.0, x0, 1.0, 1, -1, *tol, tables, F, U, G, bb, hh, grad, scale, working.copy(), working.copy()
     )
+    history = np.empty((1, 2), dtype=np.int8)
+    _active_set(A, B, K, A, 1.0, x0, working, 1.0, 1, True, *tol, tables, F, U, G, bb, hh, grad, scale, history)
     _COMPILED.append(True)
 
 
@@ -484,6 +831,16 @@ class ExactMpcQp:
             F[k] = row
             row = row @ self.Ac
         self.F = F
+        self._tables = _run_tables(self.A, self.B, self.K, self.weight, N)
+        # The last step of a plan saturated at s * limit: x_{N-1} = A^{N-1} x0 + s limit sum_{j<N-1} A^j B. Its
+        # multiplier has the right sign only if the LQR input there, -K x_{N-1}, is beyond s * limit too: a
+        # necessary condition, checked in O(1) before the saturated plans' certificates.
+        power, total = np.eye(n), np.zeros(n)
+        for _ in range(N - 1):
+            total = total + power @ self.B
+            power = self.A @ power
+        self._last_row = -self.K @ power  # -K A^{N-1} (4,)
+        self._last_gain = float(-self.K @ total)  # -K sum A^j B, 1
         self.max_pdas_iterations = int(max_pdas_iterations)
         self.max_run_iterations = 2 * N + 10 if max_run_iterations is None else int(max_run_iterations)
         self.max_short_run_iterations = 10  # stage 5a, before the switch search
@@ -533,29 +890,21 @@ class ExactMpcQp:
         grad, scale = np.empty(N), np.empty(N)
         U = np.ascontiguousarray(U, dtype=float)
         working = np.ascontiguousarray(working, dtype=np.int8)
-        primal, stat, dual = _kkt(self.A, self.B, self.K, self.weight, x0, U, working, self.limit, grad, scale)
-        if stat <= self.tol_s or primal > self.tol_p:
-            return primal, stat, dual, 0.0
-        free = working == 0
-        stiff = np.flatnonzero(free & (np.abs(grad) > self.tol_s * scale))
-        if stiff.size > 8:
-            return primal, stat, dual, np.inf
-        zeros_x, zeros_w = np.zeros(_NX), np.zeros(N, dtype=np.int8)
-        columns = np.empty((stiff.size, N))
-        col_scale = np.empty(N)
-        for i, j in enumerate(stiff):
-            unit = np.zeros(N)
-            unit[j] = 1.0
-            _kkt(self.A, self.B, self.K, self.weight, zeros_x, unit, zeros_w, np.inf, columns[i], col_scale)
-        d = np.linalg.solve(columns[:, stiff].T, -grad[stiff])
-        refined = grad + d @ columns
-        refined_scale = scale + np.abs(d) @ np.abs(columns)
-        moved = U[stiff] + d
-        primal = max(primal, float(np.max(np.abs(moved) - self.limit, initial=0.0)))
-        ratio = refined / refined_scale
-        stat = float(np.max(np.abs(ratio[free]), initial=0.0))
-        dual = float(np.max(working[~free] * ratio[~free], initial=0.0))
-        return primal, stat, max(dual, 0.0), float(np.abs(d).max())
+        return _certify(
+            self.A,
+            self.B,
+            self.K,
+            self.weight,
+            x0,
+            U,
+            working,
+            self.limit,
+            self.tol_p,
+            self.tol_s,
+            self.tol_d,
+            grad,
+            scale,
+        )
 
     def certified(self, residuals: tuple[float, float, float, float]) -> bool:
         """Whether KKT residuals (from :meth:`kkt`) certify the plan as the QP's optimum."""
@@ -566,10 +915,11 @@ class ExactMpcQp:
         """The exact minimiser with the working set's steps held (the recursion alone, not certified)."""
         N = self.horizon
         U, G, bb, hh = np.empty(N), np.empty((N, _NX)), np.empty(N), np.empty(N)
-        Ps, ps = np.zeros((N + 1, _NX, _NX)), np.zeros((N + 1, _NX))
         w = np.ascontiguousarray(working, dtype=np.int8)
-        x0 = np.asarray(x0, float)
-        _riccati(self.A, self.B, self.K, self.Ac, self.weight, x0, w, self.limit, N - 1, Ps, ps, U, G, bb, hh)
+        x0 = np.ascontiguousarray(x0, dtype=float)
+        _riccati_runs(
+            self.A, self.B, self.K, self.Ac, self.weight, x0, w, self.limit, self._tables, self.F, U, G, bb, hh
+        )
         return U
 
     def solve(self, x0: np.ndarray, warm: np.ndarray | None = None):
@@ -607,13 +957,12 @@ class ExactMpcQp:
             start[f < -self.limit] = -1
         U = np.empty(N)
         G, bb, hh = np.empty((N, _NX)), np.empty(N), np.empty(N)
-        Ps, ps = np.zeros((N + 1, _NX, _NX)), np.zeros((N + 1, _NX))
         grad, scale = np.empty(N), np.empty(N)
         history = np.empty((max(self.max_pdas_iterations, self.max_run_iterations), N), dtype=np.int8)
         iterations, why = 0, []
 
         def run(working, cap, one_per_run):
-            status, its, primal, stat, dual = _active_set(
+            status, its, primal, stat, dual, step = _active_set(
                 self.A,
                 self.B,
                 self.K,
@@ -627,8 +976,8 @@ class ExactMpcQp:
                 self.tol_p,
                 self.tol_s,
                 self.tol_d,
-                Ps,
-                ps,
+                self._tables,
+                self.F,
                 U,
                 G,
                 bb,
@@ -637,13 +986,37 @@ class ExactMpcQp:
                 scale,
                 history,
             )
-            res = (primal, stat, dual, 0.0)
-            if status == _INEXACT:
-                res = self.kkt(x0, U, working)
-                if self.certified(res):
-                    status = _CERTIFIED
-            return status, its, res
+            return status, its, (primal, stat, dual, step)
 
+        # Stage 3 (first when cold or the warm start is saturated: two certificates, no recursion): the whole
+        # horizon at one bound.
+        saturated_first = warm is None or not np.any(start[: N - 1] == 0)
+        last = float(self._last_row @ x0)
+        margin = 1e-6 * self.limit
+        if saturated_first and (
+            last + self.limit * self._last_gain >= self.limit - margin
+            or last - self.limit * self._last_gain <= -self.limit + margin
+        ):
+            U_sat, W_sat = np.empty(N), np.empty(N, dtype=np.int8)
+            sign, *res = _saturated(
+                self.A,
+                self.B,
+                self.K,
+                self.weight,
+                x0,
+                self.limit,
+                1 if f[0] > 0 else -1,
+                self.tol_p,
+                self.tol_s,
+                self.tol_d,
+                U_sat,
+                W_sat,
+                grad,
+                scale,
+            )
+            iterations += 1 if sign == (1 if f[0] > 0 else -1) else 2
+            if sign != 0:
+                return U_sat, W_sat, ExactMpcInfo(iterations, *res, False, "saturated", "certified")
         # Stage 2: primal-dual iterations.
         working = start.copy()
         status, its, res = run(working, self.max_pdas_iterations, False)
@@ -651,17 +1024,6 @@ class ExactMpcQp:
         if status == _CERTIFIED:
             return U, working, ExactMpcInfo(iterations, *res, False, "pdas", "certified")
         why.append(f"pdas: {_STATUS_TEXT[status]}")
-        # Stage 3: the whole horizon at one bound.
-        for sign in (1, -1):
-            working = np.full(N, sign, dtype=np.int8)
-            res = self.kkt(x0, np.full(N, sign * self.limit), working)
-            iterations += 1
-            if self.certified(res):
-                return (
-                    np.full(N, sign * self.limit),
-                    working,
-                    ExactMpcInfo(iterations, *res, False, "saturated", "certified"),
-                )
         # Stage 5a: a few one-per-run iterations (they finish most plans that are no single switch).
         working = start.copy()
         short = min(self.max_short_run_iterations, self.max_run_iterations)
@@ -674,13 +1036,23 @@ class ExactMpcQp:
         families = [(first, 0), (first, -first), (-first, first)]
         if np.any(start == -first):  # the start already switches: that family first
             families[0], families[1] = families[1], families[0]
+        nearest = []
         for sign, tail in families:
-            found, its = self._switch_search(x0, sign, tail)
+            found, its, closest = self._switch_search(x0, sign, tail)
             iterations += its
             if found is not None:
                 U_found, working_found, res = found
                 return U_found, working_found, ExactMpcInfo(iterations, *res, False, "switch", "certified")
+            if closest is not None:
+                nearest.append(closest)
         why.append("switch: none certified")
+        # Stage 4b: primal-dual iterations from the closest probes (a switch found, the rest of W off by a few).
+        for closest in nearest:
+            working_near = closest.copy()
+            status_near, its, res = run(working_near, self.max_pdas_iterations, False)
+            iterations += its
+            if status_near == _CERTIFIED:
+                return U, working_near, ExactMpcInfo(iterations, *res, False, "switch+pdas", "certified")
         # Stage 5b: the rest of the one-per-run iterations, from where 5a stopped.
         if status != _CYCLE:
             status, its, res = run(working, self.max_run_iterations - short, True)
@@ -704,7 +1076,7 @@ class ExactMpcQp:
             why.append("daqp: failed")
         return None, zeros, ExactMpcInfo(iterations, primal, stat, dual, np.inf, True, "none", "; ".join(why))
 
-    def _switch_search(self, x0: np.ndarray, first: int, tail: int, guess: int | None = None):
+    def _switch_search(self, x0: np.ndarray, first: int, tail: int):
         """Search over one switch: W_b holds steps < b at ``first`` * limit, frees step b, and holds the rest at
         ``tail`` * limit (tail = -first: the shape of the optimal plans of most states the linear MPC cannot
         bring back) or frees them (tail = 0: a saturated start, then the approach).
@@ -713,78 +1085,44 @@ class ExactMpcQp:
         a warm start's switch is far off); here each probe says which way it must move: the free step beyond the
         first run's bound -> later, beyond the second's -> earlier (then the plan with that step held is tried
         too: a switch with no free step); within the bounds, a wrong multiplier in the second run -> later, in the
-        first -> earlier. Bisection over b (from ``guess`` if given: steps of 1, 2, 4, ... until the direction
-        turns, then bisection; measured slower here, so not used). Nothing
+        first -> earlier. Bisection over b (compiled: :func:`_switch_search`). Nothing
         guarantees that signal is monotone in b: a probe that points both ways ends the search, and only a
         certified probe is returned.
 
         Returns:
-            ((U, working, residuals) or None, probes).
+            ((U, working, residuals) or None, probes, the working set of the probe with the fewest wrong
+            multipliers among those whose free step was within the limit, or None): the start of the
+            primal-dual iterations that follow a failed search.
         """
         N = self.horizon
+        U, G, bb, hh = np.empty(N), np.empty((N, _NX)), np.empty(N), np.empty(N)
         grad, scale = np.empty(N), np.empty(N)
-        probes = [0]
-
-        def probe(b):
-            working = np.full(N, tail, dtype=np.int8)
-            working[:b] = first
-            working[b] = 0
-            U = self.plan_for(x0, working)
-            primal, stat, dual = _kkt(self.A, self.B, self.K, self.weight, x0, U, working, self.limit, grad, scale)
-            probes[0] += 1
-            res = (primal, stat, dual, 0.0)
-            if not self.certified(res) and stat > self.tol_s:
-                res = self.kkt(x0, U, working)
-            if self.certified(res):
-                return 0, (U, working, res)
-            beyond_first = first * U[b] > self.limit + self.tol_p
-            beyond_second = tail != 0 and tail * U[b] > self.limit + self.tol_p
-            if beyond_first or beyond_second:
-                if tail != 0:
-                    # The switch may have no free step: hold step b at the bound it crossed.
-                    held = working.copy()
-                    held[b] = first if beyond_first else tail
-                    U_held = self.plan_for(x0, held)
-                    res = self.kkt(x0, U_held, held)
-                    probes[0] += 1
-                    if self.certified(res):
-                        return 0, (U_held, held, res)
-                return (1 if beyond_first else -1), None
-            wrong = working * grad > self.tol_d * scale
-            later, earlier = bool(np.any(wrong[b + 1 :])), bool(np.any(wrong[:b]))
-            return (None if later == earlier else 1 if later else -1), None
-
-        lo, hi = 0, N - 1
-        if guess is not None:
-            b = min(max(int(guess), 0), N - 1)
-            direction, found = probe(b)
-            if direction is None or found is not None:
-                return found, probes[0]
-            lo, hi = (b + 1, N - 1) if direction > 0 else (0, b - 1)
-        step = 1
-        while guess is not None and lo <= hi:  # gallop away from the guess until the direction turns
-            c = b + direction * step
-            if not lo <= c <= hi:
-                break
-            d, found = probe(c)
-            if d is None or found is not None:
-                return found, probes[0]
-            if d != direction:
-                lo, hi = (b + 1, c - 1) if direction > 0 else (c + 1, b - 1)
-                break
-            b = c
-            lo, hi = (b + 1, hi) if direction > 0 else (lo, b - 1)
-            step *= 2
-        while lo <= hi:
-            c = (lo + hi) // 2
-            d, found = probe(c)
-            if d is None or found is not None:
-                return found, probes[0]
-            if d > 0:
-                lo = c + 1
-            else:
-                hi = c - 1
-        return None, probes[0]
+        working, closest = np.empty(N, dtype=np.int8), np.empty(N, dtype=np.int8)
+        found, probes, has_closest, *res = _switch_search(
+            self.A,
+            self.B,
+            self.K,
+            self.Ac,
+            self.weight,
+            x0,
+            self.limit,
+            int(first),
+            int(tail),
+            self.tol_p,
+            self.tol_s,
+            self.tol_d,
+            self._tables,
+            self.F,
+            U,
+            G,
+            bb,
+            hh,
+            grad,
+            scale,
+            working,
+            closest,
+        )
+        return ((U, working, tuple(res)) if found else None), probes, (closest if has_closest else None)
 
     def condensed(self) -> tuple[np.ndarray, np.ndarray]:
         """The condensed pre-stabilised QP's data: (L (N, N), F (N, 4)) with u = F x0 + L v.
