@@ -10,6 +10,12 @@ states where the reference was polished and certified (the others are counted). 
 condensed pre-stabilised QP, on a subsample of each set: DAQP (a dependency), PIQP and ProxQP (the ``bench``
 extra; skipped, with the reason, when absent).
 
+Then the grid (:func:`grid`): cold boxes, fallen and spinning states at every horizon N in {25, 100, 400, 800}
+and torque limit in {1, 3, 10} N*m, one line per cell with CPU median / p99 / max, fallbacks and recomputed
+certificates (``--grid-count``, 10 states per kind and cell by default; ``--grid-only`` for the grid alone)::
+
+    python -m acrobot_drake.bench.exact --grid-only --grid-count 40
+
 The machine is shared: the figures are noisy. Nothing here is asserted by a test.
 """
 
@@ -120,6 +126,115 @@ def time_exact(qp: ExactMpcQp, states: np.ndarray, warm: bool, u_ref: np.ndarray
         "methods": methods,
     }
     return figures, u0
+
+
+#: Cold states per kind and cell of the grid in the benchmark's default run (a few seconds in all).
+GRID_COUNT = 10
+#: The grid of :func:`grid`: horizons and torque limits (N*m) the exact MPC is held to, and its cold state kinds.
+GRID_HORIZONS = (25, 100, 400, 800)
+GRID_LIMITS = (1.0, 3.0, 10.0)
+GRID_KINDS = ("boxes", "fallen", "spinning")
+
+
+def grid_states(rng: np.random.Generator, kind: str, count: int) -> np.ndarray:
+    """Cold states of one grid kind, (count, 4): "boxes" (the boxes of ``BOX_FACTORS`` in equal shares, smallest
+    first), "fallen" or "spinning" (:mod:`acrobot_drake.bench.state_sets`)."""
+    if kind == "boxes":
+        shares = np.array_split(np.arange(count), len(BOX_FACTORS))
+        return np.vstack([box_states(rng, len(part), factor) for part, factor in zip(shares, BOX_FACTORS, strict=True)])
+    if kind == "fallen":
+        return fallen_states(rng, count)
+    if kind == "spinning":
+        return spinning_states(rng, count)
+    raise ValueError(f"unknown grid kind {kind!r}; choose from {GRID_KINDS}")
+
+
+def grid(
+    *,
+    design,
+    count: int,
+    seed: int,
+    horizons=GRID_HORIZONS,
+    limits=GRID_LIMITS,
+    kinds=GRID_KINDS,
+    reference_states: int = 0,
+    log=print,
+) -> dict:
+    """Cold solves of ``count`` states of every kind at every (horizon, limit): one line per cell.
+
+    Each answer's certificate is recomputed here (``qp.certified(qp.kkt(...))``, the full QP's KKT conditions)
+    and counted as ``uncertified`` if it fails; a fallback is an answer without a plan. On the first
+    ``reference_states`` states of a cell the reference solve runs too (slow at N = 800: seconds per state).
+
+    Returns:
+        {"count", "seed", "cells": [per cell: horizon, limit_Nm, kind, states, the figures of :func:`_stats`,
+        fallbacks, uncertified, max_iterations, methods, max_error_Nm (None without a compared state),
+        compared]}, and the totals "solves", "fallbacks", "uncertified", "cpu_max_ms".
+    """
+    log(
+        f"grid: {count} cold states per kind at N in {list(horizons)} and limits {list(limits)} N*m; "
+        "ms per solve as median p99 max"
+    )
+    cells = []
+    for horizon in horizons:
+        for limit in limits:
+            qp = exact_qp_for(design, horizon, limit)
+            for kind in kinds:
+                rng = np.random.default_rng([seed, horizon, int(round(limit * 1000)), kinds.index(kind)])
+                states = grid_states(rng, kind, count)
+                qp.solve(states[0])
+                cpu, wall, u0 = [], [], np.full(len(states), np.nan)
+                fallbacks = uncertified = 0
+                iterations, methods = [], {}
+                for i, x in enumerate(states):
+                    c0, w0 = time.process_time(), time.perf_counter()
+                    U, working, info = qp.solve(x)
+                    wall.append(time.perf_counter() - w0)
+                    cpu.append(time.process_time() - c0)
+                    fallbacks += int(info.fallback)
+                    iterations.append(info.iterations)
+                    methods[info.method] = methods.get(info.method, 0) + 1
+                    if U is not None:
+                        u0[i] = U[0]
+                        uncertified += int(not qp.certified(qp.kkt(x, U, working)))
+                k = min(reference_states, len(states))
+                u_ref = reference_first_inputs(design, horizon, limit, states[:k]) if k else np.empty(0)
+                ok = np.isfinite(u_ref) & np.isfinite(u0[:k])
+                err = np.abs(u0[:k][ok] - u_ref[ok])
+                cell = {
+                    "horizon": horizon,
+                    "limit_Nm": limit,
+                    "kind": kind,
+                    "states": len(states),
+                    **_stats(cpu, wall),
+                    "fallbacks": fallbacks,
+                    "uncertified": uncertified,
+                    "max_iterations": int(max(iterations)),
+                    "methods": methods,
+                    "max_error_Nm": float(err.max()) if err.size else None,
+                    "compared": int(ok.sum()),
+                }
+                cells.append(cell)
+                err_text = "-" if cell["max_error_Nm"] is None else f"{cell['max_error_Nm']:.1e}"
+                log(
+                    f"N {horizon:4d} {limit:4g} N*m {kind:<9} cpu {cell['cpu_median_ms']:7.3f} "
+                    f"{cell['cpu_p99_ms']:7.3f} {cell['cpu_max_ms']:7.3f} | fallbacks {fallbacks} | uncertified "
+                    f"{uncertified} | max it {cell['max_iterations']} | err {err_text} ({cell['compared']}/{k}) | "
+                    f"methods {methods}"
+                )
+    return {
+        "count": count,
+        "seed": seed,
+        "horizons": list(horizons),
+        "limits_Nm": list(limits),
+        "kinds": list(kinds),
+        "reference_states": reference_states,
+        "cells": cells,
+        "solves": sum(c["states"] for c in cells),
+        "fallbacks": sum(c["fallbacks"] for c in cells),
+        "uncertified": sum(c["uncertified"] for c in cells),
+        "cpu_max_ms": max(c["cpu_max_ms"] for c in cells),
+    }
 
 
 class _CondensedPeer:
@@ -234,14 +349,18 @@ def run(
     peers: bool,
     duration: float,
     peer_states: int,
+    grid_count: int = GRID_COUNT,
+    grid_reference: int = 0,
     log=print,
 ) -> dict:
-    """Every state set's line for the exact solver and (``peers``) its peers on a subsample.
+    """Every state set's line for the exact solver and (``peers``) its peers on a subsample, then the grid
+    (:func:`grid`, ``grid_count`` states per kind and cell; 0 skips it) under ``report["grid"]``.
 
     Args:
         design: the linear model and weights (its torque limit is replaced per set).
         horizon: N. count: states per random set. seed: of the random sets and the pushes.
         duration: s, of each closed loop. peer_states: states per set for the peers (every k-th).
+        grid_reference: states per grid cell also solved by the reference (slow at long horizons).
 
     Returns:
         {"horizon", "count", "seed", "peer_states", "sets": [per set: name, limit_Nm, states, the figures of
@@ -286,6 +405,8 @@ def run(
             off = "-" if p["max_from_exact_Nm"] is None else f"{p['max_from_exact_Nm']:.1e}"
             log("  " + _line(cls.name, p, width - 2) + f" | vs exact {off} | {len(sub)} states")
         report["sets"].append(r)
+    if grid_count > 0:
+        report["grid"] = grid(design=design, count=grid_count, seed=seed, reference_states=grid_reference, log=log)
     return report
 
 
@@ -321,6 +442,30 @@ def format_markdown(report: dict) -> str:
             lines.append(row("", p["name"], s["limit_Nm"], p["states"], p, "-"))
     for s in report["skipped_peers"]:
         lines.append(f"\nSkipped {s['name']}: {s['reason']}.")
+    if "grid" in report:
+        lines += ["", format_grid_markdown(report["grid"]).rstrip("\n")]
+    return "\n".join(lines) + "\n"
+
+
+def format_grid_markdown(g: dict) -> str:
+    """The grid's table (one line per horizon, limit and kind), Markdown."""
+    lines = [
+        f"Grid: the exact MPC solved cold on {g['count']} states per kind at every horizon N and torque limit "
+        f"(seed {g['seed']}): boxes = the four boxes around upright in equal shares, fallen, spinning. "
+        f"{g['solves']} solves, {g['fallbacks']} fallbacks, {g['uncertified']} answers whose certificate failed "
+        f"when recomputed; CPU max {g['cpu_max_ms']:.2f} ms. ms per solve (process time).",
+        "",
+        "| N | N·m | states | CPU median | CPU p99 | CPU max | wall max | fallbacks | max iterations "
+        "| max err (N·m) | compared |",
+        "|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for c in g["cells"]:
+        err = "-" if c["max_error_Nm"] is None else f"{c['max_error_Nm']:.1e}"
+        lines.append(
+            f"| {c['horizon']} | {c['limit_Nm']:g} | {c['kind']} ({c['states']}) | {c['cpu_median_ms']:.3f} | "
+            f"{c['cpu_p99_ms']:.3f} | {c['cpu_max_ms']:.3f} | {c['wall_max_ms']:.3f} | {c['fallbacks']} | "
+            f"{c['max_iterations']} | {err} | {c['compared']} |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -332,19 +477,48 @@ def main(argv=None) -> int:
     parser.add_argument("--duration", type=float, default=5.0, help="closed-loop length, s")
     parser.add_argument("--no-peers", action="store_true")
     parser.add_argument("--peer-states", type=int, default=50, help="states per set for the peers (a subsample)")
+    parser.add_argument(
+        "--grid-count",
+        type=int,
+        default=GRID_COUNT,
+        help=f"cold states per kind in each cell of the grid N in {GRID_HORIZONS} x limits {GRID_LIMITS} N*m "
+        f"(default {GRID_COUNT}; 0 skips the grid)",
+    )
+    parser.add_argument(
+        "--grid-reference", type=int, default=0, help="states per grid cell also solved by the reference (slow)"
+    )
+    parser.add_argument("--grid-only", action="store_true", help="only the grid, not the state sets")
+    parser.add_argument("--markdown", action="store_true", help="print the Markdown table(s) at the end")
     args = parser.parse_args(argv)
+    import logging
+
     from acrobot_drake.design import design_for
     from acrobot_drake.scenario import Scenario
 
-    run(
-        design=design_for(Scenario()),
+    logging.getLogger("drake").setLevel(logging.WARNING)  # Clarabel's InsufficientProgress, once per state
+    design = design_for(Scenario())
+    if args.grid_only:
+        g = grid(design=design, count=args.grid_count, seed=args.seed, reference_states=args.grid_reference)
+        print(
+            f"grid: {g['solves']} solves, {g['fallbacks']} fallbacks, {g['uncertified']} uncertified, "
+            f"CPU max {g['cpu_max_ms']:.2f} ms"
+        )
+        if args.markdown:
+            print(format_grid_markdown(g))
+        return 0
+    report = run(
+        design=design,
         horizon=args.horizon,
         count=args.count,
         seed=args.seed,
         peers=not args.no_peers,
         duration=args.duration,
         peer_states=args.peer_states,
+        grid_count=args.grid_count,
+        grid_reference=args.grid_reference,
     )
+    if args.markdown:
+        print(format_markdown(report))
     return 0
 
 

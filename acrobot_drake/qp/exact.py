@@ -13,53 +13,66 @@ limit, N) back from that program's bindings, so the program stays the single sou
 **How a plan is computed.** A *working set* W says, per step, whether u_k is held at -limit, free or held at
 +limit (an int8 array in {-1, 0, +1}). For a given W the QP restricted to it (the held inputs fixed, the free ones
 optimised, no inequality) is an LQ problem with some inputs prescribed; a backward Riccati recursion over the
-free inputs solves it exactly in O(N) with 4x4 algebra, in the pre-stabilised variables v_k = u_k + K x_k
-(whose cost is x_0^T S x_0 + (R + Bd^T S Bd) sum v_k^2, so the recursion starts from zero after the last held step
-and the tail of the plan is exactly the LQR's). No dense factorisation is formed, so nothing squares cond(L_W)
-(Drake's equality-constrained QP solver, used by :class:`~acrobot_drake.qp.ActiveSetMpcProblem`, does).
+free inputs solves it exactly with 4x4 algebra, in the pre-stabilised variables v_k = u_k + K x_k (whose cost is
+x_0^T S x_0 + (R + Bd^T S Bd) sum v_k^2, so the recursion starts from zero after the last held step and the tail
+of the plan is exactly the LQR's). A run of m held steps is crossed in one step of the recursion, with A^m and
+three other sums precomputed per m (:func:`_run_tables`), so the backward pass costs O(free steps + runs), not
+O(N) (2 us against 18 us at N = 200); the forward pass stays step by step (see :func:`_riccati_runs`).
+No dense factorisation is formed, so nothing squares cond(L_W) (Drake's equality-constrained QP solver, used by
+:class:`~acrobot_drake.qp.ActiveSetMpcProblem`, does).
 
 **Which working set.** In order, each stage's plan returned only if the certificate below passes:
 
 1. The LQR plan F x0, if it respects the limit (W empty; 84% of closed-loop steps): one matrix-vector product.
-2. Primal-dual active-set iterations (violated free steps join W, held steps whose multiplier has the wrong sign
+2. Cold (or from a saturated warm start): the whole horizon at one bound, then at the other, behind an O(1)
+   necessary test on the last step's multiplier (most fallen and spinning states; one certificate, no
+   recursion).
+3. Primal-dual active-set iterations (violated free steps join W, held steps whose multiplier has the wrong sign
    leave, all at once; at most 6), from the caller's previous W shifted by one step (warm) or from the steps where
    the LQR plan breaks the limit (cold). Usually 1-3 iterations near upright; they cycle on long saturated plans.
-3. The whole horizon at +limit, then at -limit (fallen and spinning states).
-4. A search over one switch (:meth:`ExactMpcQp._switch_search`): a run at one bound, one free step, then free
-   steps or a run at the other bound, bisected on the switching step (the shape of most unrecoverable plans).
-5. "One-per-run" iterations from the same start as 2: violated free steps join, and in each run of steps held at
-   one bound only the step with the largest wrong multiplier leaves (slower, never cycled on a state tried).
-6. DAQP (a dual active-set QP solver in C) on the condensed pre-stabilised QP proposes a W, polished by the
+4. A few (10) "one-per-run" iterations from the same start: violated free steps join, and in each run of steps
+   held at one bound only the step with the largest wrong multiplier leaves.
+5. A search over one switch (:meth:`ExactMpcQp._switch_search`, compiled): a run at one bound, one free step,
+   then free steps or a run at the other bound, bisected on the switching step (the shape of most unrecoverable
+   plans); then primal-dual iterations from each family's closest in-bounds probe (a switch found, the tail off).
+6. The rest of the one-per-run iterations (up to 2 N + 10 in all).
+7. DAQP (a dual active-set QP solver in C) on the condensed pre-stabilised QP proposes a W, polished by the
    recursion.
 
 Only if all fail does :meth:`ExactMpcQp.solve` return ``U = None`` with ``info.fallback = True``: a plan is never
 returned unless it passed the certificate. (Bertsekas' projected Newton method with this recursion was tried
-for stage 5 and dropped: 50-800 iterations on these states, its clipped Newton steps being tiny.)
+for stage 6 and dropped: 50-800 iterations on these states, its clipped Newton steps being tiny.)
 
-**The certificate (every answer).** Independently of the recursion, the returned plan U is rolled out through the
-dynamics, v_k = u_k + K x_k, and the gradient of the full QP's cost w.r.t. every u_j is computed by an adjoint
-pass; then: every |u_k| <= limit (primal, 1e-9 relative), the gradient vanishes on the free steps
-(stationarity, relative to the rounding scale of its own terms) and has the sign of a valid multiplier on the held
-steps (dual feasibility). Those are the KKT conditions of the convex QP, so a certified plan is its unique optimum
-(up to the tolerances). Where a free step precedes a long held run, the cost's curvature in that step is huge
-(~1e41 at N = 800) and rounding of u alone breaks the relative stationarity test; then a Newton refinement on
-those few steps decides (:meth:`ExactMpcQp.kkt`).
+**The certificate (every answer, compiled: :func:`_certify`).** Independently of the recursion, the returned
+plan U is rolled out through the dynamics, v_k = u_k + K x_k, and the gradient of the full QP's cost w.r.t.
+every u_j is computed by an adjoint pass; then: every |u_k| <= limit (primal, 1e-9 relative), the gradient
+vanishes on the free steps (stationarity, relative to the rounding scale of its own terms) and has the sign of a
+valid multiplier on the held steps (dual feasibility). Those are the KKT conditions of the convex QP, so a
+certified plan is its unique optimum (up to the tolerances). Two refinements make the test hold at long horizons:
+
+- After the last held step the adjoint is taken as zero (the optimum's v and adjoint vanish there exactly) and
+  the tail is tested for v = 0: carried back through the unstable A^T, the tail's rounding otherwise swamps the
+  multipliers (measured on main's solver: warm and cold answers 0.1-20 N*m apart in u_0, both "certified", on 8
+  of 110 states at N = 400-800; :func:`_kkt_head`).
+- Where a free step precedes a long held run, the cost's curvature in that step is huge (~1e41 at N = 800) and
+  rounding of u alone breaks the relative tests; then a Newton refinement on up to 8 free steps decides, also
+  when only the multipliers fail by less than 1e-6 relative (:meth:`ExactMpcQp.kkt`).
 
 **Why this and not DAQP alone.** DAQP is the well-kept library that fits this QP best (and it is kept as the last
 proposer and as a benchmark peer): its proposed active sets were right on every state tried. But it adds one
-constraint per iteration, 200-400 iterations on long saturated plans, 5-14 ms per solve here at N = 200; the O(N)
-recursion inside the stages above is both the exact polish and ~10x faster. The loops are compiled with numba (a
-well-kept JIT compiler for numpy code): in plain Python one 4x4 recursion over N = 200 costs ~1 ms.
+constraint per iteration, 200-400 iterations on long saturated plans, 5-14 ms per solve here at N = 200; the
+recursion inside the stages above is both the exact polish and 10-100x faster. The loops are compiled with numba
+(a well-kept JIT compiler for numpy code): in plain Python one 4x4 recursion over N = 200 costs ~1 ms.
 
-**Known limits (measured).** At N = 800 a few far states still end in a fallback (flagged, no plan): 2 of 30
-box x20 states at 1 N*m and 3 of 30 fallen states at 10 N*m (none of 30 per set at N = 25, or at N = 800 in
-the other sets tried), each after 0.3-0.5 s in the DAQP stage; the reference solve fails on such states too (the
-predicted state grows by ~1e21 over a saturated horizon of 800 steps). At N = 800 a solve takes up to ~3 ms CPU
-in the saturated regimes (the recursion is O(N)), except where the DAQP stage is reached (59 ms for one box x1
-state at 3 N*m, certified). Where the reference's own polish succeeded on
-stiff plans (a free step before a long held run), it and this solver have the same W, and the reference's plan
-has the larger KKT residual (1e-9 relative against 1e-16); they then differ by up to ~3e-6 N*m over the plan
-(1.3e-7 N*m in u_0 on the 2.5 N*m closed loop).
+**Known limits (measured).** On the benchmark's grid (N in 25, 100, 400, 800; 1, 3 and 10 N*m; cold boxes,
+fallen and spinning states, ``python -m acrobot_drake.bench.exact --grid-only``) no state fell back and every
+solve took at most ~1.4 ms CPU (main: 4 fallbacks of 1440 and up to 1 s). At N = 800 the certificate cannot
+always tell two plans apart in double precision: on 1 of 110 states of a warm/cold cross-check at N = 400-800
+(3 N*m, a box x10 state) the cold answer's switch sits one step off the warm one's and its cost is 0.26% higher,
+both certified, their u_0 1.8 N*m apart; on another (N = 800, 1 N*m) the plans differ at step 250 with u_0 equal.
+Where the reference's own polish succeeded on stiff plans (a free step before a long held run), it and this solver
+have the same W, and the reference's plan has the larger KKT residual (1e-9 relative against 1e-16); they then
+differ by up to ~3e-6 N*m over the plan (1.3e-7 N*m in u_0 on the 2.5 N*m closed loop).
 
 The instance holds only constants; the working set is the caller's to keep (e.g. in a Drake Context).
 """
@@ -82,6 +95,11 @@ _MAX_STIFF = 8
 #: The certificate refines a plan whose multipliers alone fail only if the worst is below this (relative, as
 #: ``tol_dual``): a rounding-level error propagated from a stiff free step; a larger one is a wrong working set.
 _REFINE_DUAL = 1e-6
+
+#: The refined gradient g + H d is tested against tol_dual * (scale + this * |d| |H|): the Newton term's rounding
+#: (~1e-13 |d| |H| over 800 steps) may pass, but not tol_dual of its whole size. Measured at N = 800 (1 N*m): with
+#: 1 here, plans 1 N*m off the optimum and 1e7 times its cost passed the test on a 1e-15 N*m Newton step.
+_REFINED_ROUNDING = 1e-4
 
 _STATUS_TEXT = {
     _MAX_ITER: "iteration cap",
@@ -458,6 +476,119 @@ def _kkt(A, B, K, w, x0, U, working, limit, grad, scale):  # pragma: no cover - 
 
 
 @njit(cache=True)
+def _kkt_head(A, B, K, w, x0, U, working, limit, grad, scale, last):  # pragma: no cover - compiled
+    """The KKT residuals of :func:`_kkt` with the steps after ``last`` (the last held step) taken as the LQR tail.
+
+    After the last held step the QP's optimum has v = 0 exactly (there the cost w sum v^2 is separable and no
+    bound is active), and then the adjoint mu vanishes there too: the head's gradient does not depend on the
+    tail. The plain adjoint instead carries the tail's rounding (v ~ 1e-16 |u|) back through the unstable A^T,
+    ~1e17-fold over 800 steps, which swamps the head's multipliers (measured: plans 1-20 N*m off the optimum
+    passed the plain test at N = 400-800). So here mu = 0 from step ``last`` + 1 on, the tail's stationarity is
+    |v_j| / (|u_j| + |K| |x_j|), and the certificate is for the plan U~ with v = 0 on the tail: it differs from U
+    only there, by at most ``shift`` = (1 + sum_m |K Ac^m B|) max_tail |v| N*m (u = F x0 + L v, L lower
+    triangular with those entries), which :func:`_certify` adds to the primal residual and the step.
+
+    Returns:
+        (primal, stationarity, dual, shift).
+    """
+    N = U.shape[0]
+    n = _NX
+    v = np.empty(N)
+    va = np.empty(N)
+    x = x0.copy()
+    xn = np.empty(n)
+    y = B.copy()  # Ac^m B
+    yn = np.empty(n)
+    lnorm = 1.0
+    for k in range(N):
+        s = U[k]
+        sa = abs(U[k])
+        for i in range(n):
+            s += K[i] * x[i]
+            sa += abs(K[i] * x[i])
+        v[k] = s
+        va[k] = sa
+        for i in range(n):
+            t = B[i] * U[k]
+            for j in range(n):
+                t += A[i, j] * x[j]
+            xn[i] = t
+        for i in range(n):
+            x[i] = xn[i]
+        if k > last:
+            ky = 0.0
+            for i in range(n):
+                ky += K[i] * y[i]
+            lnorm += abs(ky)
+            for i in range(n):
+                t = -B[i] * ky
+                for j in range(n):
+                    t += A[i, j] * y[j]
+                yn[i] = t
+            for i in range(n):
+                y[i] = yn[i]
+    mu = np.zeros(n)
+    mua = np.zeros(n)
+    mn = np.empty(n)
+    man = np.empty(n)
+    primal = 0.0
+    stat = 0.0
+    dual = 0.0
+    vtail = 0.0
+    for j in range(N - 1, -1, -1):
+        if j > last:
+            gj = 2.0 * w * v[j]
+            sj = 2.0 * w * va[j] + 1e-300
+            grad[j] = gj
+            scale[j] = sj
+            e = abs(U[j]) - limit
+            if e > primal:
+                primal = e
+            r = abs(gj) / sj
+            if r > stat:
+                stat = r
+            if abs(v[j]) > vtail:
+                vtail = abs(v[j])
+            continue
+        bm = 0.0
+        bma = 0.0
+        for i in range(n):
+            bm += B[i] * mu[i]
+            bma += abs(B[i]) * mua[i]
+        gj = 2.0 * w * (v[j] + bm)
+        sj = 2.0 * w * (va[j] + bma) + 1e-300
+        grad[j] = gj
+        scale[j] = sj
+        s = working[j]
+        if s == 0:
+            e = abs(U[j]) - limit
+            if e > primal:
+                primal = e
+            r = abs(gj) / sj
+            if r > stat:
+                stat = r
+        else:
+            e = abs(U[j] - s * limit)
+            if e > primal:
+                primal = e
+            r = s * gj / sj
+            if r > dual:
+                dual = r
+        for i in range(n):
+            t = K[i] * v[j]
+            ta = abs(K[i]) * va[j]
+            for l in range(n):
+                t += A[l, i] * mu[l]
+                ta += abs(A[l, i]) * mua[l]
+            mn[i] = t
+            man[i] = ta
+        for i in range(n):
+            mu[i] = mn[i]
+            mua[i] = man[i]
+    return primal, stat, dual, lnorm * vtail
+
+
+@njit(cache=True)
 def _certify(A, B, K, w, x0, U, working, limit, tol_p, tol_s, tol_d, grad, scale):  # pragma: no cover - compiled
     """The KKT residuals of :func:`_kkt`, refined by Newton's method on a few free steps where rounding alone
     fails them (see :meth:`ExactMpcQp.kkt`); ``grad`` and ``scale`` then hold the refined gradient.
@@ -466,12 +597,18 @@ def _certify(A, B, K, w, x0, U, working, limit, tol_p, tol_s, tol_d, grad, scale
         (primal, stationarity, dual, step): step = max |d| N*m of the Newton step (0 without refinement, inf
         when more than :data:`_MAX_STIFF` free steps would need it).
     """
-    primal, stat, dual = _kkt(A, B, K, w, x0, U, working, limit, grad, scale)
-    if primal > tol_p or (stat <= tol_s and dual <= tol_d):
-        return primal, stat, dual, 0.0
-    if stat <= tol_s and dual > _REFINE_DUAL:
-        return primal, stat, dual, 0.0
     N = U.shape[0]
+    last = -1
+    for k in range(N - 1, -1, -1):
+        if working[k] != 0:
+            last = k
+            break
+    primal, stat, dual, shift = _kkt_head(A, B, K, w, x0, U, working, limit, grad, scale, last)
+    primal += shift
+    if primal > tol_p or (stat <= tol_s and dual <= tol_d):
+        return primal, stat, dual, shift
+    if stat <= tol_s and dual > _REFINE_DUAL:
+        return primal, stat, dual, shift
     stiff = np.empty(_MAX_STIFF, dtype=np.int64)
     m = 0
     for k in range(N):
@@ -487,7 +624,7 @@ def _certify(A, B, K, w, x0, U, working, limit, tol_p, tol_s, tol_d, grad, scale
             if working[k] == 0:
                 nfree += 1
         if nfree == 0:
-            return primal, stat, dual, 0.0
+            return primal, stat, dual, shift
         free = np.empty(nfree, dtype=np.int64)
         rel = np.empty(nfree)
         i = 0
@@ -508,7 +645,7 @@ def _certify(A, B, K, w, x0, U, working, limit, tol_p, tol_s, tol_d, grad, scale
     unit = np.zeros(N)
     for i in range(m):
         unit[stiff[i]] = 1.0
-        _kkt(A, B, K, w, zeros_x, unit, zeros_w, np.inf, columns[i], col_scale)
+        _kkt_head(A, B, K, w, zeros_x, unit, zeros_w, np.inf, columns[i], col_scale, last)
         unit[stiff[i]] = 0.0
     H = np.empty((m, m))
     rhs = np.empty(m)
@@ -517,9 +654,9 @@ def _certify(A, B, K, w, x0, U, working, limit, tol_p, tol_s, tol_d, grad, scale
         for j in range(m):
             H[i, j] = columns[j, stiff[i]]
     d = np.linalg.solve(H, rhs)
-    step = 0.0
+    step = shift
     for i in range(m):
-        e = abs(U[stiff[i]] + d[i]) - limit
+        e = abs(U[stiff[i]] + d[i]) - limit + shift
         if e > primal:
             primal = e
         if abs(d[i]) > step:
@@ -531,7 +668,7 @@ def _certify(A, B, K, w, x0, U, working, limit, tol_p, tol_s, tol_d, grad, scale
         sc = scale[k]
         for i in range(m):
             g += d[i] * columns[i, k]
-            sc += abs(d[i]) * abs(columns[i, k])
+            sc += _REFINED_ROUNDING * abs(d[i]) * abs(columns[i, k])
         grad[k] = g
         scale[k] = sc
         r = g / sc
@@ -730,6 +867,7 @@ def _compile() -> None:
     tables, F = _run_tables(A, B, K, 1.0, 2), np.zeros((2, _NX))
     _riccati_runs(A, B, K, A, 1.0, x0, working, 1.0, tables, F, U, G, bb, hh)
     _kkt(A, B, K, 1.0, x0, U, working, 1.0, grad, scale)
+    _kkt_head(A, B, K, 1.0, x0, U, working, 1.0, grad, scale, 0)
     _certify(A, B, K, 1.0, x0, U, working, 1.0, 1e-9, 1e-7, 1e-9, grad, scale)
     _saturated(A, B, K, 1.0, x0, 1.0, 1, 1e-9, 1e-7, 1e-9, U.copy(), working.copy(), grad, scale)
     tol = (1e-9, 1e-7, 1e-9)
@@ -793,7 +931,7 @@ class ExactMpcQp:
         max_run_iterations: int | None = None,
         tol_primal: float = 1e-9,
         tol_stationarity: float = 1e-7,
-        tol_dual: float = 1e-9,
+        tol_dual: float = 1e-12,
     ):
         """
         Args:

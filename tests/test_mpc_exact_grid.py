@@ -1,0 +1,169 @@
+"""The exact MPC (acrobot_drake.qp.exact) at the ends of the range it is held to: horizons 25 and 800, torque
+limits 1 and 10 N*m, cold and warm, on boxes around upright and fallen states (the grid of
+acrobot_drake.bench.exact, on fewer states). Also the O(runs) recursion against the step-by-step one, and the
+O(1) test that lets the saturated plans be tried first. No timing here."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from acrobot_drake.bench.exact import grid_states
+from acrobot_drake.bench.state_sets import box_states, fallen_states
+from acrobot_drake.qp import ReferenceMpcProblem
+from acrobot_drake.qp.exact import ExactMpcQp, _riccati
+
+#: The project's exactness bound on |u - u_ref|, N*m.
+TOLERANCE = 1e-6
+
+CORNERS = [(25, 1.0), (25, 10.0), (800, 1.0), (800, 10.0)]
+
+
+def make_qp(design, limit, horizon):
+    return ExactMpcQp(
+        Ad=design.model.Ad,
+        Bd=design.model.Bd,
+        Q=design.Q,
+        R=design.R,
+        K=design.K,
+        S=design.S,
+        torque_limit=limit,
+        horizon=horizon,
+    )
+
+
+def sum_v2(design, x0, U):
+    """The QP's cost less x0^T S x0, over (R + Bd^T S Bd): sum (u_k + K x_k)^2, by a plain rollout."""
+    x, total = np.array(x0, float), 0.0
+    for u in U:
+        total += (u + design.K[0] @ x) ** 2
+        x = design.model.Ad @ x + design.model.Bd[:, 0] * u
+    return total
+
+
+def _states(seed):
+    rng = np.random.default_rng(seed)
+    # Two per box of BOX_FACTORS (x1 .. x20) and three fallen states.
+    return np.vstack([grid_states(rng, "boxes", 8), fallen_states(rng, 3)])
+
+
+@pytest.mark.parametrize("horizon,limit", CORNERS)
+def test_zero_fallbacks_and_the_reference_at_the_corners(design, horizon, limit):
+    # Every answer certified by the full QP's KKT conditions (recomputed by the public kkt()), within the limit.
+    # Against the reference (Clarabel on the sparse program, polished and KKT-checked) wherever it certified its
+    # plan: the first inputs agree to 1e-6 N*m. Where it did not but returned a feasible plan, ours costs no
+    # more (1e-9 relative: the costs reach ~1e40 at N = 800 and rounding is relative).
+    qp = make_qp(design, limit, horizon)
+    reference = ReferenceMpcProblem(design=dataclasses.replace(design, torque_limit=limit), horizon=horizon)
+    states = _states(horizon + int(limit))
+    compared = 0
+    for x in states:
+        U, working, info = qp.solve(x)
+        assert not info.fallback, (horizon, limit, x, info.status)
+        assert qp.certified(qp.kkt(x, U, working))
+        assert np.abs(U).max() <= limit * (1 + 1e-12)
+        U_ref = reference.solve(x)
+        if U_ref is not None and reference.last_polished:
+            compared += 1
+            assert abs(U[0] - U_ref[0]) <= TOLERANCE, (horizon, limit, x)
+        elif U_ref is not None and np.abs(U_ref).max() <= limit * (1 + 1e-9):
+            assert sum_v2(design, x, U) <= sum_v2(design, x, U_ref) * (1 + 1e-9)
+    # The reference certifies every state at N = 25, but at N = 800 only some (1 of 11 at 1 N*m: measured).
+    assert compared == len(states) if horizon == 25 else compared >= 1
+
+
+@pytest.mark.parametrize("horizon,limit", CORNERS)
+def test_warm_equals_cold_at_the_corners(design, horizon, limit):
+    # Warm starts from the previous state's working set, along a sequence of unrelated states (so every warm
+    # start is a wrong one, the worst case for a warm-started solver) and along a short rollout of the plan
+    # (the closed-loop case): the same u_0 as a cold solve (1e-9 N*m: one strictly convex QP, one optimum; the
+    # two paths differ only by rounding), never a fallback. The whole plans agree too at N = 25; at N = 800 one
+    # of these 16 states has two certified plans whose switch differs by one step late in the horizon (step 250
+    # of 800; the costs differ by 1.5e-4 relative, u_0 agrees): there the certificate cannot tell them apart in
+    # double precision (see the module docstring's known limits).
+    qp = make_qp(design, limit, horizon)
+    rng = np.random.default_rng(7)
+    unrelated = np.vstack([box_states(rng, 4, 1), box_states(rng, 4, 10), fallen_states(rng, 2)])
+    x = box_states(rng, 1, 3)[0]
+    rollout = []
+    for _ in range(6):
+        rollout.append(x)
+        U, _, _ = qp.solve(x)
+        x = design.model.Ad @ x + design.model.Bd[:, 0] * U[0]
+    plans_differ = 0
+    for states in (unrelated, np.array(rollout)):
+        working = None
+        for x in states:
+            U_warm, working, info_warm = qp.solve(x, working)
+            U_cold, _, info_cold = qp.solve(x)
+            assert not info_warm.fallback and not info_cold.fallback
+            assert abs(U_warm[0] - U_cold[0]) <= 1e-9 * max(1.0, limit)
+            plans_differ += int(np.abs(U_warm - U_cold).max() > 1e-9 * max(1.0, limit))
+    assert plans_differ == 0 if horizon == 25 else plans_differ <= 1
+
+
+def test_the_certificate_ignores_the_tails_rounding(design):
+    # N = 400, 1 N*m, a box x3 state whose optimum is the LQR plan (cost ~1e-10 in sum v^2). The plan of the
+    # working set below (15 steps at -1, 40 at +1, 181 at -1, then the free LQR tail; main's solver returned it
+    # warm-started, certified) costs ~1e2 and has 40 held steps with wrong-signed multipliers (|grad| 17-130).
+    # The plain adjoint test passes it (dual 2e-10 relative, under main's tolerance 1e-9) because it carries the
+    # tail's rounding back through A^T over 163 steps into its scale; the certificate, which takes the tail's
+    # adjoint as zero (the optimum's), must reject it.
+    from acrobot_drake.qp.exact import _kkt
+
+    horizon, limit = 400, 1.0
+    qp = make_qp(design, limit, horizon)
+    rng = np.random.default_rng(7)
+    x = np.vstack([box_states(rng, 6, 1), box_states(rng, 6, 3)])[6]
+    working = np.zeros(horizon, dtype=np.int8)
+    working[1:16], working[16:56], working[56:237] = -1, 1, -1
+    U = qp.plan_for(x, working)
+    grad, scale = np.empty(horizon), np.empty(horizon)
+    primal, stat, dual = _kkt(qp.A, qp.B, qp.K, qp.weight, x, U, working, limit, grad, scale)
+    assert primal <= qp.tol_p and stat <= qp.tol_s and dual <= 1e-9  # fooled, at main's dual tolerance 1e-9
+    assert not qp.certified(qp.kkt(x, U, working))
+    U_opt, W_opt, info = qp.solve(x)
+    assert qp.certified(qp.kkt(x, U_opt, W_opt))
+    assert sum_v2(design, x, U) > 1e6 * sum_v2(design, x, U_opt)
+
+
+@pytest.mark.parametrize("horizon", [25, 200, 800])
+def test_runs_recursion_equals_the_stepwise_one(design, horizon):
+    # The plan for a working set, computed by crossing each held run in one step (plan_for) and by the plain
+    # step-by-step recursion (_riccati): two computations of the same restricted optimum. Random working sets
+    # (many short runs of both signs) and the solver's own; 1e-9 relative to the plan's size (measured 3e-12:
+    # rounding only, in powers of the unstable A up to A^800).
+    qp = make_qp(design, 3.0, horizon)
+    rng = np.random.default_rng(3)
+    worst = 0.0
+    for x in box_states(rng, 6, 3):
+        _, optimal, _ = qp.solve(x)
+        held = rng.integers(-1, 2, horizon).astype(np.int8)
+        random_set = np.where(rng.random(horizon) < 0.5, held, 0).astype(np.int8)
+        for working in (optimal, random_set):
+            U_runs = qp.plan_for(x, working)
+            U_step = np.empty(horizon)
+            G, bb, hh = np.empty((horizon, 4)), np.empty(horizon), np.empty(horizon)
+            Ps, ps = np.zeros((horizon + 1, 4, 4)), np.zeros((horizon + 1, 4))
+            _riccati(qp.A, qp.B, qp.K, qp.Ac, qp.weight, x, working, 3.0, horizon - 1, Ps, ps, U_step, G, bb, hh)
+            worst = max(worst, np.abs(U_runs - U_step).max() / max(1.0, np.abs(U_step).max()))
+            assert np.all(U_runs[working != 0] == working[working != 0] * 3.0)
+    assert worst <= 1e-9
+
+
+@pytest.mark.parametrize("horizon,limit", [(25, 1.0), (200, 3.0), (800, 10.0)])
+def test_saturated_plans_are_found_first(design, horizon, limit):
+    # On fallen states the whole horizon at one bound is often the optimum. Where its certificate passes (checked
+    # here directly), the solver must answer with it after at most its two certificates: so the O(1) necessary
+    # test in front of them never rejects a plan that certifies.
+    qp = make_qp(design, limit, horizon)
+    found = 0
+    for x in fallen_states(np.random.default_rng(5), 12):
+        for sign in (1, -1):
+            working = np.full(horizon, sign, dtype=np.int8)
+            if qp.certified(qp.kkt(x, np.full(horizon, sign * limit), working)):
+                found += 1
+                U, W, info = qp.solve(x)
+                assert info.method == "saturated" and info.iterations <= 2
+                assert np.array_equal(W, working)
+    assert found >= 3
