@@ -23,7 +23,7 @@ No dense factorisation is formed, so nothing squares cond(L_W) (Drake's equality
 
 **Which working set.** In order, each stage's plan returned only if the certificate below passes:
 
-1. The LQR plan F x0, if it respects the limit (W empty; 84% of closed-loop steps): one matrix-vector product.
+1. The LQR plan, if F x0 respects the limit (W empty; 84% of closed-loop steps): one rollout, one certificate.
 2. Cold (or from a saturated warm start): the whole horizon at one bound, then at the other, behind an O(1)
    necessary test on the last step's multiplier (most fallen and spinning states; one certificate, no
    recursion).
@@ -213,6 +213,29 @@ def _riccati(A, B, K, Ac, w, x0, working, limit, top, Ps, ps, U, G, bb, hh):  # 
             for i in range(n):
                 t += G[k, i] * x[i]
             u = -t / hh[k] - Kx
+        U[k] = u
+        for i in range(n):
+            t = B[i] * u
+            for j in range(n):
+                t += A[i, j] * x[j]
+            xn[i] = t
+        for i in range(n):
+            x[i] = xn[i]
+
+
+@njit(cache=True)
+def _lqr_rollout(A, B, K, x0, U):  # pragma: no cover - compiled
+    """The LQR plan u_k = -K x_k, x_{k+1} = A x_k + B u_k, into U (N,): by the same operations as the
+    certificate's rollout, so that its v_k = u_k + K x_k vanish to rounding (F x0 differs from it by rounding,
+    which that rollout amplifies through the unstable A: 3e-8 N*m of "shift" at N = 200, over the 3e-9 bound)."""
+    n = _NX
+    x = x0.copy()
+    xn = np.empty(n)
+    for k in range(U.shape[0]):
+        Kx = 0.0
+        for i in range(n):
+            Kx += K[i] * x[i]
+        u = -Kx
         U[k] = u
         for i in range(n):
             t = B[i] * u
@@ -865,6 +888,7 @@ def _compile() -> None:
     working = np.array([1, 0], dtype=np.int8)
     U, G, bb, hh, grad, scale = np.empty(2), np.empty((2, _NX)), np.empty(2), np.empty(2), np.empty(2), np.empty(2)
     tables, F = _run_tables(A, B, K, 1.0, 2), np.zeros((2, _NX))
+    _lqr_rollout(A, B, K, x0, U)
     _riccati_runs(A, B, K, A, 1.0, x0, working, 1.0, tables, F, U, G, bb, hh)
     _kkt(A, B, K, 1.0, x0, U, working, 1.0, grad, scale)
     _kkt_head(A, B, K, 1.0, x0, U, working, 1.0, grad, scale, 0)
@@ -1084,9 +1108,11 @@ class ExactMpcQp:
         if not np.all(np.isfinite(f)):
             return None, zeros, ExactMpcInfo(0, np.inf, np.inf, np.inf, np.inf, True, "none", "non-finite state")
         if np.abs(f).max() <= self.limit + self.tol_p:
-            res = self.kkt(x0, f, zeros)
+            U_lqr = np.empty(N)
+            _lqr_rollout(self.A, self.B, self.K, x0, U_lqr)
+            res = self.kkt(x0, U_lqr, zeros)
             if self.certified(res):
-                return f, zeros, ExactMpcInfo(0, *res, False, "lqr", "certified")
+                return U_lqr, zeros, ExactMpcInfo(0, *res, False, "lqr", "certified")
         start = np.zeros(N, dtype=np.int8)
         if warm is not None and np.any(warm[1:] != 0):
             start[: N - 1] = warm[1:].astype(np.int8)
