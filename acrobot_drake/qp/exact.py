@@ -66,7 +66,7 @@ recursion inside the stages above is both the exact polish and 10-100x faster. T
 
 **Known limits (measured).** On the benchmark's grid (N in 25, 100, 400, 800; 1, 3 and 10 N*m; cold boxes,
 fallen and spinning states, ``python -m acrobot_drake.bench.exact --grid-only``) no state fell back and every
-solve took at most ~1.4 ms CPU (main: 4 fallbacks of 1440 and up to 1 s). At N = 800 the certificate cannot
+solve took at most ~1.2 ms CPU (main: 4 fallbacks of 1440 and up to 1 s). At N = 800 the certificate cannot
 always tell two plans apart in double precision: on 1 of 110 states of a warm/cold cross-check at N = 400-800
 (3 N*m, a box x10 state) the cold answer's switch sits one step off the warm one's and its cost is 0.26% higher,
 both certified, their u_0 1.8 N*m apart; on another (N = 800, 1 N*m) the plans differ at step 250 with u_0 equal.
