@@ -13,53 +13,66 @@ limit, N) back from that program's bindings, so the program stays the single sou
 **How a plan is computed.** A *working set* W says, per step, whether u_k is held at -limit, free or held at
 +limit (an int8 array in {-1, 0, +1}). For a given W the QP restricted to it (the held inputs fixed, the free ones
 optimised, no inequality) is an LQ problem with some inputs prescribed; a backward Riccati recursion over the
-free inputs solves it exactly in O(N) with 4x4 algebra, in the pre-stabilised variables v_k = u_k + K x_k
-(whose cost is x_0^T S x_0 + (R + Bd^T S Bd) sum v_k^2, so the recursion starts from zero after the last held step
-and the tail of the plan is exactly the LQR's). No dense factorisation is formed, so nothing squares cond(L_W)
-(Drake's equality-constrained QP solver, used by :class:`~acrobot_drake.qp.ActiveSetMpcProblem`, does).
+free inputs solves it exactly with 4x4 algebra, in the pre-stabilised variables v_k = u_k + K x_k (whose cost is
+x_0^T S x_0 + (R + Bd^T S Bd) sum v_k^2, so the recursion starts from zero after the last held step and the tail
+of the plan is exactly the LQR's). A run of m held steps is crossed in one step of the recursion, with A^m and
+three other sums precomputed per m (:func:`_run_tables`), so the backward pass costs O(free steps + runs), not
+O(N) (2 us against 18 us at N = 200); the forward pass stays step by step (see :func:`_riccati_runs`).
+No dense factorisation is formed, so nothing squares cond(L_W) (Drake's equality-constrained QP solver, used by
+:class:`~acrobot_drake.qp.ActiveSetMpcProblem`, does).
 
 **Which working set.** In order, each stage's plan returned only if the certificate below passes:
 
-1. The LQR plan F x0, if it respects the limit (W empty; 84% of closed-loop steps): one matrix-vector product.
-2. Primal-dual active-set iterations (violated free steps join W, held steps whose multiplier has the wrong sign
+1. The LQR plan, if F x0 respects the limit (W empty; 84% of closed-loop steps): one rollout, one certificate.
+2. Cold (or from a saturated warm start): the whole horizon at one bound, then at the other, behind an O(1)
+   necessary test on the last step's multiplier (most fallen and spinning states; one certificate, no
+   recursion).
+3. Primal-dual active-set iterations (violated free steps join W, held steps whose multiplier has the wrong sign
    leave, all at once; at most 6), from the caller's previous W shifted by one step (warm) or from the steps where
    the LQR plan breaks the limit (cold). Usually 1-3 iterations near upright; they cycle on long saturated plans.
-3. The whole horizon at +limit, then at -limit (fallen and spinning states).
-4. A search over one switch (:meth:`ExactMpcQp._switch_search`): a run at one bound, one free step, then free
-   steps or a run at the other bound, bisected on the switching step (the shape of most unrecoverable plans).
-5. "One-per-run" iterations from the same start as 2: violated free steps join, and in each run of steps held at
-   one bound only the step with the largest wrong multiplier leaves (slower, never cycled on a state tried).
-6. DAQP (a dual active-set QP solver in C) on the condensed pre-stabilised QP proposes a W, polished by the
+4. A few (10) "one-per-run" iterations from the same start: violated free steps join, and in each run of steps
+   held at one bound only the step with the largest wrong multiplier leaves.
+5. A search over one switch (:meth:`ExactMpcQp._switch_search`, compiled): a run at one bound, one free step,
+   then free steps or a run at the other bound, bisected on the switching step (the shape of most unrecoverable
+   plans); then primal-dual iterations from each family's closest in-bounds probe (a switch found, the tail off).
+6. The rest of the one-per-run iterations (up to 2 N + 10 in all).
+7. DAQP (a dual active-set QP solver in C) on the condensed pre-stabilised QP proposes a W, polished by the
    recursion.
 
 Only if all fail does :meth:`ExactMpcQp.solve` return ``U = None`` with ``info.fallback = True``: a plan is never
 returned unless it passed the certificate. (Bertsekas' projected Newton method with this recursion was tried
-for stage 5 and dropped: 50-800 iterations on these states, its clipped Newton steps being tiny.)
+for stage 6 and dropped: 50-800 iterations on these states, its clipped Newton steps being tiny.)
 
-**The certificate (every answer).** Independently of the recursion, the returned plan U is rolled out through the
-dynamics, v_k = u_k + K x_k, and the gradient of the full QP's cost w.r.t. every u_j is computed by an adjoint
-pass; then: every |u_k| <= limit (primal, 1e-9 relative), the gradient vanishes on the free steps
-(stationarity, relative to the rounding scale of its own terms) and has the sign of a valid multiplier on the held
-steps (dual feasibility). Those are the KKT conditions of the convex QP, so a certified plan is its unique optimum
-(up to the tolerances). Where a free step precedes a long held run, the cost's curvature in that step is huge
-(~1e41 at N = 800) and rounding of u alone breaks the relative stationarity test; then a Newton refinement on
-those few steps decides (:meth:`ExactMpcQp.kkt`).
+**The certificate (every answer, compiled: :func:`_certify`).** Independently of the recursion, the returned
+plan U is rolled out through the dynamics, v_k = u_k + K x_k, and the gradient of the full QP's cost w.r.t.
+every u_j is computed by an adjoint pass; then: every |u_k| <= limit (primal, 1e-9 relative), the gradient
+vanishes on the free steps (stationarity, relative to the rounding scale of its own terms) and has the sign of a
+valid multiplier on the held steps (dual feasibility). Those are the KKT conditions of the convex QP, so a
+certified plan is its unique optimum (up to the tolerances). Two refinements make the test hold at long horizons:
+
+- After the last held step the adjoint is taken as zero (the optimum's v and adjoint vanish there exactly) and
+  the tail is tested for v = 0: carried back through the unstable A^T, the tail's rounding otherwise swamps the
+  multipliers (measured on main's solver: warm and cold answers 0.1-20 N*m apart in u_0, both "certified", on 8
+  of 110 states at N = 400-800; :func:`_kkt_head`).
+- Where a free step precedes a long held run, the cost's curvature in that step is huge (~1e41 at N = 800) and
+  rounding of u alone breaks the relative tests; then a Newton refinement on up to 8 free steps decides, also
+  when only the multipliers fail by less than 1e-6 relative (:meth:`ExactMpcQp.kkt`).
 
 **Why this and not DAQP alone.** DAQP is the well-kept library that fits this QP best (and it is kept as the last
 proposer and as a benchmark peer): its proposed active sets were right on every state tried. But it adds one
-constraint per iteration, 200-400 iterations on long saturated plans, 5-14 ms per solve here at N = 200; the O(N)
-recursion inside the stages above is both the exact polish and ~10x faster. The loops are compiled with numba (a
-well-kept JIT compiler for numpy code): in plain Python one 4x4 recursion over N = 200 costs ~1 ms.
+constraint per iteration, 200-400 iterations on long saturated plans, 5-14 ms per solve here at N = 200; the
+recursion inside the stages above is both the exact polish and 10-100x faster. The loops are compiled with numba
+(a well-kept JIT compiler for numpy code): in plain Python one 4x4 recursion over N = 200 costs ~1 ms.
 
-**Known limits (measured).** At N = 800 a few far states still end in a fallback (flagged, no plan): 2 of 30
-box x20 states at 1 N*m and 3 of 30 fallen states at 10 N*m (none of 30 per set at N = 25, or at N = 800 in
-the other sets tried), each after 0.3-0.5 s in the DAQP stage; the reference solve fails on such states too (the
-predicted state grows by ~1e21 over a saturated horizon of 800 steps). At N = 800 a solve takes up to ~3 ms CPU
-in the saturated regimes (the recursion is O(N)), except where the DAQP stage is reached (59 ms for one box x1
-state at 3 N*m, certified). Where the reference's own polish succeeded on
-stiff plans (a free step before a long held run), it and this solver have the same W, and the reference's plan
-has the larger KKT residual (1e-9 relative against 1e-16); they then differ by up to ~3e-6 N*m over the plan
-(1.3e-7 N*m in u_0 on the 2.5 N*m closed loop).
+**Known limits (measured).** On the benchmark's grid (N in 25, 100, 400, 800; 1, 3 and 10 N*m; cold boxes,
+fallen and spinning states, ``python -m acrobot_drake.bench.exact --grid-only``) no state fell back and every
+solve took at most ~1.2 ms CPU (main: 4 fallbacks of 1440 and up to 1 s). At N = 800 the certificate cannot
+always tell two plans apart in double precision: on 1 of 110 states of a warm/cold cross-check at N = 400-800
+(3 N*m, a box x10 state) the cold answer's switch sits one step off the warm one's and its cost is 0.26% higher,
+both certified, their u_0 1.8 N*m apart; on another (N = 800, 1 N*m) the plans differ at step 250 with u_0 equal.
+Where the reference's own polish succeeded on stiff plans (a free step before a long held run), it and this solver
+have the same W, and the reference's plan has the larger KKT residual (1e-9 relative against 1e-16); they then
+differ by up to ~3e-6 N*m over the plan (1.3e-7 N*m in u_0 on the 2.5 N*m closed loop).
 
 The instance holds only constants; the working set is the caller's to keep (e.g. in a Drake Context).
 """
@@ -76,6 +89,17 @@ _NX = 4
 
 #: Status codes of the compiled loops.
 _CERTIFIED, _MAX_ITER, _CYCLE, _INEXACT = 1, -1, -2, -3
+
+#: At most this many free steps are refined by Newton's method in the certificate (:func:`_certify`).
+_MAX_STIFF = 8
+#: The certificate refines a plan whose multipliers alone fail only if the worst is below this (relative, as
+#: ``tol_dual``): a rounding-level error propagated from a stiff free step; a larger one is a wrong working set.
+_REFINE_DUAL = 1e-6
+
+#: The refined gradient g + H d is tested against tol_dual * (scale + this * |d| |H|): the Newton term's rounding
+#: (~1e-13 |d| |H| over 800 steps) may pass, but not tol_dual of its whole size. Measured at N = 800 (1 N*m): with
+#: 1 here, plans 1 N*m off the optimum and 1e7 times its cost passed the test on a 1e-15 N*m Newton step.
+_REFINED_ROUNDING = 1e-4
 
 _STATUS_TEXT = {
     _MAX_ITER: "iteration cap",
@@ -200,6 +224,201 @@ def _riccati(A, B, K, Ac, w, x0, working, limit, top, Ps, ps, U, G, bb, hh):  # 
 
 
 @njit(cache=True)
+def _lqr_rollout(A, B, K, x0, U):  # pragma: no cover - compiled
+    """The LQR plan u_k = -K x_k, x_{k+1} = A x_k + B u_k, into U (N,): by the same operations as the
+    certificate's rollout, so that its v_k = u_k + K x_k vanish to rounding (F x0 differs from it by rounding,
+    which that rollout amplifies through the unstable A: 3e-8 N*m of "shift" at N = 200, over the 3e-9 bound)."""
+    n = _NX
+    x = x0.copy()
+    xn = np.empty(n)
+    for k in range(U.shape[0]):
+        Kx = 0.0
+        for i in range(n):
+            Kx += K[i] * x[i]
+        u = -Kx
+        U[k] = u
+        for i in range(n):
+            t = B[i] * u
+            for j in range(n):
+                t += A[i, j] * x[j]
+            xn[i] = t
+        for i in range(n):
+            x[i] = xn[i]
+
+
+def _run_tables(A: np.ndarray, B: np.ndarray, K: np.ndarray, w: float, N: int) -> np.ndarray:
+    """The constants that let :func:`_riccati_runs` cross a run of m held steps in one step, (N + 1, 4, 10).
+
+    Per m = 0 .. N: [:, :, 0:4] = A^m; [:, :, 4:8] = M_m = sum_{j<m} (A^T)^j w K K^T A^j (the cost-to-go's
+    matrix after m held steps from zero); [:, :, 8] = g_m = sum_{j<m} A^j B (the state's response to m held
+    inputs of 1 N*m); [:, :, 9] = q_m, the cost-to-go's vector after m held steps at 1 N*m from zero
+    (q_{m+1} = A^T (M_m B + q_m) + w K).
+    """
+    n = A.shape[0]
+    out = np.zeros((N + 1, n, 2 * n + 2))
+    power = np.eye(n)
+    M = np.zeros((n, n))
+    g = np.zeros(n)
+    q = np.zeros(n)
+    for m in range(N + 1):
+        out[m, :, 0:n] = power
+        out[m, :, n : 2 * n] = M
+        out[m, :, 2 * n] = g
+        out[m, :, 2 * n + 1] = q
+        q = A.T @ (M @ B + q) + w * K
+        M = A.T @ M @ A + w * np.outer(K, K)
+        M = 0.5 * (M + M.T)
+        g = g + power @ B
+        power = A @ power
+    return out
+
+
+@njit(cache=True)
+def _riccati_runs(A, B, K, Ac, w, x0, working, limit, tables, F, U, G, bb, hh):  # pragma: no cover - compiled
+    """The plan U (N,) of :func:`_riccati` (held inputs at +-limit, free ones optimal), crossing every run of
+    held steps in one step with the constants of :func:`_run_tables`: O(free steps + runs), not O(N).
+
+    Over a run of m steps held at c, from the cost-to-go (P, p) after it: P <- (A^m)^T P A^m + M_m,
+    p <- (A^m)^T (P g_m c + p) + c q_m. The forward pass goes step by step (see there). After the last held step
+    the plan is the LQR's, u_k = -K x_k. Free steps as in :func:`_riccati` (G, bb, hh are written only there).
+    ``F`` is unused (kept for the signature).
+    """
+    N = working.shape[0]
+    n = _NX
+    last = -1
+    for k in range(N - 1, -1, -1):
+        if working[k] != 0:
+            last = k
+            break
+    P = np.zeros((n, n))
+    p = np.zeros(n)
+    Pn = np.empty((n, n))
+    pn = np.empty(n)
+    T = np.empty((n, n))
+    PB = np.empty(n)
+    g = np.empty(n)
+    t1 = np.empty(n)
+    k = last
+    while k >= 0:
+        s = working[k]
+        if s != 0:
+            a = k
+            while a > 0 and working[a - 1] == s:
+                a -= 1
+            m = k - a + 1
+            c = s * limit
+            Am = tables[m, :, 0:n]
+            # t1 = P g_m c + p
+            for i in range(n):
+                t = p[i]
+                for j in range(n):
+                    t += P[i, j] * tables[m, j, 2 * n] * c
+                t1[i] = t
+            for i in range(n):
+                for j in range(n):
+                    t = 0.0
+                    for l in range(n):
+                        t += P[i, l] * Am[l, j]
+                    T[i, j] = t
+            for i in range(n):
+                for j in range(i, n):
+                    t = tables[m, i, n + j]
+                    for l in range(n):
+                        t += Am[l, i] * T[l, j]
+                    Pn[i, j] = t
+                    Pn[j, i] = t
+            for i in range(n):
+                t = c * tables[m, i, 2 * n + 1]
+                for l in range(n):
+                    t += Am[l, i] * t1[l]
+                pn[i] = t
+            k = a - 1
+        else:
+            for i in range(n):
+                t = 0.0
+                for j in range(n):
+                    t += P[i, j] * B[j]
+                PB[i] = t
+            h = w
+            b = 0.0
+            for i in range(n):
+                h += B[i] * PB[i]
+                b += B[i] * p[i]
+            for j in range(n):
+                t = 0.0
+                for l in range(n):
+                    t += PB[l] * Ac[l, j]
+                g[j] = t
+                G[k, j] = t
+            bb[k] = b
+            hh[k] = h
+            for i in range(n):
+                for j in range(n):
+                    t = 0.0
+                    for l in range(n):
+                        t += P[i, l] * Ac[l, j]
+                    T[i, j] = t
+            for i in range(n):
+                for j in range(i, n):
+                    t = -g[i] * g[j] / h
+                    for l in range(n):
+                        t += Ac[l, i] * T[l, j]
+                    Pn[i, j] = t
+                    Pn[j, i] = t
+            for i in range(n):
+                t = -g[i] * b / h
+                for l in range(n):
+                    t += Ac[l, i] * p[l]
+                pn[i] = t
+            k -= 1
+        for i in range(n):
+            p[i] = pn[i]
+            for j in range(n):
+                P[i, j] = Pn[i, j]
+    x = x0.copy()
+    xn = np.empty(n)
+    k = 0
+    while k < N:
+        s = working[k]
+        if s != 0:
+            # Step by step, as the certificate's rollout does: a jump x <- A^m x + g_m c would differ from it by
+            # rounding, which the unstable A amplifies over a long free tail (by ~1e21 over 800 steps).
+            u = s * limit
+            U[k] = u
+            for i in range(n):
+                t = B[i] * u
+                for j in range(n):
+                    t += A[i, j] * x[j]
+                xn[i] = t
+            for i in range(n):
+                x[i] = xn[i]
+            k += 1
+        else:
+            Kx = 0.0
+            for i in range(n):
+                Kx += K[i] * x[i]
+            if k > last:
+                # The LQR tail, rolled out step by step: u_k = -K x_k of the same x that the certificate's rollout
+                # (through the unstable A) recomputes, so v_k = 0 exactly (u_{k+j} = F_j x_k would differ by
+                # rounding, which that rollout amplifies by ~1e21 over 800 steps).
+                u = -Kx
+            else:
+                t = bb[k]
+                for i in range(n):
+                    t += G[k, i] * x[i]
+                u = -t / hh[k] - Kx
+            U[k] = u
+            for i in range(n):
+                t = B[i] * u
+                for j in range(n):
+                    t += A[i, j] * x[j]
+                xn[i] = t
+            for i in range(n):
+                x[i] = xn[i]
+            k += 1
+
+
+@njit(cache=True)
 def _kkt(A, B, K, w, x0, U, working, limit, grad, scale):  # pragma: no cover - compiled
     """The full QP's KKT residuals of the plan U under the working set (independent of the recursion).
 
@@ -280,6 +499,226 @@ def _kkt(A, B, K, w, x0, U, working, limit, grad, scale):  # pragma: no cover - 
 
 
 @njit(cache=True)
+def _kkt_head(A, B, K, w, x0, U, working, limit, grad, scale, last):  # pragma: no cover - compiled
+    """The KKT residuals of :func:`_kkt` with the steps after ``last`` (the last held step) taken as the LQR tail.
+
+    After the last held step the QP's optimum has v = 0 exactly (there the cost w sum v^2 is separable and no
+    bound is active), and then the adjoint mu vanishes there too: the head's gradient does not depend on the
+    tail. The plain adjoint instead carries the tail's rounding (v ~ 1e-16 |u|) back through the unstable A^T,
+    ~1e17-fold over 800 steps, which swamps the head's multipliers (measured: plans 1-20 N*m off the optimum
+    passed the plain test at N = 400-800). So here mu = 0 from step ``last`` + 1 on, the tail's stationarity is
+    |v_j| / (|u_j| + |K| |x_j|), and the certificate is for the plan U~ with v = 0 on the tail: it differs from U
+    only there, by at most ``shift`` = (1 + sum_m |K Ac^m B|) max_tail |v| N*m (u = F x0 + L v, L lower
+    triangular with those entries), which :func:`_certify` adds to the primal residual and the step.
+
+    Returns:
+        (primal, stationarity, dual, shift).
+    """
+    N = U.shape[0]
+    n = _NX
+    v = np.empty(N)
+    va = np.empty(N)
+    x = x0.copy()
+    xn = np.empty(n)
+    y = B.copy()  # Ac^m B
+    yn = np.empty(n)
+    lnorm = 1.0
+    for k in range(N):
+        s = U[k]
+        sa = abs(U[k])
+        for i in range(n):
+            s += K[i] * x[i]
+            sa += abs(K[i] * x[i])
+        v[k] = s
+        va[k] = sa
+        for i in range(n):
+            t = B[i] * U[k]
+            for j in range(n):
+                t += A[i, j] * x[j]
+            xn[i] = t
+        for i in range(n):
+            x[i] = xn[i]
+        if k > last:
+            ky = 0.0
+            for i in range(n):
+                ky += K[i] * y[i]
+            lnorm += abs(ky)
+            for i in range(n):
+                t = -B[i] * ky
+                for j in range(n):
+                    t += A[i, j] * y[j]
+                yn[i] = t
+            for i in range(n):
+                y[i] = yn[i]
+    mu = np.zeros(n)
+    mua = np.zeros(n)
+    mn = np.empty(n)
+    man = np.empty(n)
+    primal = 0.0
+    stat = 0.0
+    dual = 0.0
+    vtail = 0.0
+    for j in range(N - 1, -1, -1):
+        if j > last:
+            gj = 2.0 * w * v[j]
+            sj = 2.0 * w * va[j] + 1e-300
+            grad[j] = gj
+            scale[j] = sj
+            e = abs(U[j]) - limit
+            if e > primal:
+                primal = e
+            r = abs(gj) / sj
+            if r > stat:
+                stat = r
+            if abs(v[j]) > vtail:
+                vtail = abs(v[j])
+            continue
+        bm = 0.0
+        bma = 0.0
+        for i in range(n):
+            bm += B[i] * mu[i]
+            bma += abs(B[i]) * mua[i]
+        gj = 2.0 * w * (v[j] + bm)
+        sj = 2.0 * w * (va[j] + bma) + 1e-300
+        grad[j] = gj
+        scale[j] = sj
+        s = working[j]
+        if s == 0:
+            e = abs(U[j]) - limit
+            if e > primal:
+                primal = e
+            r = abs(gj) / sj
+            if r > stat:
+                stat = r
+        else:
+            e = abs(U[j] - s * limit)
+            if e > primal:
+                primal = e
+            r = s * gj / sj
+            if r > dual:
+                dual = r
+        for i in range(n):
+            t = K[i] * v[j]
+            ta = abs(K[i]) * va[j]
+            for l in range(n):
+                t += A[l, i] * mu[l]
+                ta += abs(A[l, i]) * mua[l]
+            mn[i] = t
+            man[i] = ta
+        for i in range(n):
+            mu[i] = mn[i]
+            mua[i] = man[i]
+    return primal, stat, dual, lnorm * vtail
+
+
+@njit(cache=True)
+def _certify(A, B, K, w, x0, U, working, limit, tol_p, tol_s, tol_d, grad, scale):  # pragma: no cover - compiled
+    """The KKT residuals of :func:`_kkt`, refined by Newton's method on a few free steps where rounding alone
+    fails them (see :meth:`ExactMpcQp.kkt`); ``grad`` and ``scale`` then hold the refined gradient.
+
+    Returns:
+        (primal, stationarity, dual, step): step = max |d| N*m of the Newton step (0 without refinement, inf
+        when more than :data:`_MAX_STIFF` free steps would need it).
+    """
+    N = U.shape[0]
+    last = -1
+    for k in range(N - 1, -1, -1):
+        if working[k] != 0:
+            last = k
+            break
+    primal, stat, dual, shift = _kkt_head(A, B, K, w, x0, U, working, limit, grad, scale, last)
+    primal += shift
+    if primal > tol_p or (stat <= tol_s and dual <= tol_d):
+        return primal, stat, dual, shift
+    if stat <= tol_s and dual > _REFINE_DUAL:
+        return primal, stat, dual, shift
+    stiff = np.empty(_MAX_STIFF, dtype=np.int64)
+    m = 0
+    for k in range(N):
+        if working[k] == 0 and abs(grad[k]) > tol_s * scale[k]:
+            if m == _MAX_STIFF:
+                return primal, stat, dual, np.inf
+            stiff[m] = k
+            m += 1
+    if m == 0:
+        # Only multipliers fail: refine on the free steps with the largest relative gradients.
+        nfree = 0
+        for k in range(N):
+            if working[k] == 0:
+                nfree += 1
+        if nfree == 0:
+            return primal, stat, dual, shift
+        free = np.empty(nfree, dtype=np.int64)
+        rel = np.empty(nfree)
+        i = 0
+        for k in range(N):
+            if working[k] == 0:
+                free[i] = k
+                rel[i] = -abs(grad[k]) / scale[k]
+                i += 1
+        order = np.argsort(rel)
+        m = min(nfree, _MAX_STIFF)
+        chosen = np.sort(free[order[:m]])
+        for i in range(m):
+            stiff[i] = chosen[i]
+    columns = np.empty((m, N))
+    col_scale = np.empty(N)
+    zeros_x = np.zeros(_NX)
+    zeros_w = np.zeros(N, dtype=np.int8)
+    unit = np.zeros(N)
+    for i in range(m):
+        unit[stiff[i]] = 1.0
+        _kkt_head(A, B, K, w, zeros_x, unit, zeros_w, np.inf, columns[i], col_scale, last)
+        unit[stiff[i]] = 0.0
+    H = np.empty((m, m))
+    rhs = np.empty(m)
+    for i in range(m):
+        rhs[i] = -grad[stiff[i]]
+        for j in range(m):
+            H[i, j] = columns[j, stiff[i]]
+    d = np.linalg.solve(H, rhs)
+    step = shift
+    for i in range(m):
+        e = abs(U[stiff[i]] + d[i]) - limit + shift
+        if e > primal:
+            primal = e
+        if abs(d[i]) > step:
+            step = abs(d[i])
+    stat = 0.0
+    dual = 0.0
+    for k in range(N):
+        g = grad[k]
+        sc = scale[k]
+        for i in range(m):
+            g += d[i] * columns[i, k]
+            sc += _REFINED_ROUNDING * abs(d[i]) * abs(columns[i, k])
+        grad[k] = g
+        scale[k] = sc
+        r = g / sc
+        if working[k] == 0:
+            if abs(r) > stat:
+                stat = abs(r)
+        elif working[k] * r > dual:
+            dual = working[k] * r
+    return primal, stat, dual, step
+
+
+@njit(cache=True)
+def _saturated(A, B, K, w, x0, limit, first, tol_p, tol_s, tol_d, U, working, grad, scale):  # pragma: no cover
+    """The whole horizon held at ``first`` * limit, then at the other bound: the sign that certifies (0 if none),
+    with its residuals; U and working hold that plan (compiled: one call for both certificates)."""
+    N = U.shape[0]
+    for sign in (first, -first):
+        for k in range(N):
+            U[k] = sign * limit
+            working[k] = sign
+        primal, stat, dual, step = _certify(A, B, K, w, x0, U, working, limit, tol_p, tol_s, tol_d, grad, scale)
+        if primal <= tol_p and stat <= tol_s and dual <= tol_d and step <= tol_p:
+            return sign, primal, stat, dual, step
+    return 0, primal, stat, dual, step
+
+
+@njit(cache=True)
 def _active_set(
     A,
     B,
@@ -294,8 +733,8 @@ def _active_set(
     tol_p,
     tol_s,
     tol_d,
-    Ps,
-    ps,
+    tables,
+    F,
     U,
     G,
     bb,
@@ -313,36 +752,37 @@ def _active_set(
     repeated W.
 
     Returns:
-        (status, iterations, primal, stationarity, dual): status 1 when U is certified.
+        (status, iterations, primal, stationarity, dual, step): status 1 when U is certified (see :func:`_certify`).
     """
     N = working.shape[0]
     primal = np.inf
     stat = np.inf
     dual = np.inf
+    step = np.inf
+    hashes = np.empty(max_iter, dtype=np.int64)
     for it in range(max_iter):
+        code = 0
+        for k in range(N):
+            code = code * 3 + working[k] + 1  # wraps around: a fingerprint, compared before the full sets
+        hashes[it] = code
         for h in range(it):
+            if hashes[h] != code:
+                continue
             same = True
             for k in range(N):
                 if history[h, k] != working[k]:
                     same = False
                     break
             if same:
-                return _CYCLE, it, primal, stat, dual
-        top = N - 1
-        if it > 0:
-            top = -1
-            for k in range(N - 1, -1, -1):
-                if history[it - 1, k] != working[k]:
-                    top = k
-                    break
+                return _CYCLE, it, primal, stat, dual, step
         for k in range(N):
             history[it, k] = working[k]
-        _riccati(A, B, K, Ac, w, x0, working, limit, top, Ps, ps, U, G, bb, hh)
-        primal, stat, dual = _kkt(A, B, K, w, x0, U, working, limit, grad, scale)
-        if primal <= tol_p and stat <= tol_s and dual <= tol_d:
-            return _CERTIFIED, it + 1, primal, stat, dual
+        _riccati_runs(A, B, K, Ac, w, x0, working, limit, tables, F, U, G, bb, hh)
+        primal, stat, dual, step = _certify(A, B, K, w, x0, U, working, limit, tol_p, tol_s, tol_d, grad, scale)
+        if primal <= tol_p and stat <= tol_s and dual <= tol_d and step <= tol_p:
+            return _CERTIFIED, it + 1, primal, stat, dual, step
         if stat > tol_s:
-            return _INEXACT, it + 1, primal, stat, dual
+            return _INEXACT, it + 1, primal, stat, dual, step
         k = 0
         while k < N:
             s = working[k]
@@ -369,7 +809,70 @@ def _active_set(
                 if worst >= 0:
                     working[worst] = 0
                 k = j
-    return _MAX_ITER, max_iter, primal, stat, dual
+    return _MAX_ITER, max_iter, primal, stat, dual, step
+
+
+@njit(cache=True)
+def _switch_search(
+    A, B, K, Ac, w, x0, limit, first, tail, tol_p, tol_s, tol_d, tables, F, U, G, bb, hh, grad, scale, working, closest
+):  # pragma: no cover - compiled
+    """The one-switch search of :meth:`ExactMpcQp._switch_search`, compiled.
+
+    Returns:
+        (found, probes, has_closest): found True when ``U`` and ``working`` hold a certified plan (residuals in
+        the last return values), ``closest`` the working set of the best in-bounds probe when has_closest.
+    """
+    N = working.shape[0]
+    probes = 0
+    best = N + 1
+    lo = 0
+    hi = N - 1
+    primal = stat = dual = step = np.inf
+    while lo <= hi:
+        b = (lo + hi) // 2
+        for k in range(N):
+            working[k] = first if k < b else tail
+        working[b] = 0
+        _riccati_runs(A, B, K, Ac, w, x0, working, limit, tables, F, U, G, bb, hh)
+        primal, stat, dual, step = _certify(A, B, K, w, x0, U, working, limit, tol_p, tol_s, tol_d, grad, scale)
+        probes += 1
+        if primal <= tol_p and stat <= tol_s and dual <= tol_d and step <= tol_p:
+            return True, probes, best <= N, primal, stat, dual, step
+        beyond_first = first * U[b] > limit + tol_p
+        beyond_second = tail != 0 and tail * U[b] > limit + tol_p
+        if beyond_first or beyond_second:
+            if tail != 0:
+                # The switch may have no free step: hold step b at the bound it crossed.
+                working[b] = first if beyond_first else tail
+                _riccati_runs(A, B, K, Ac, w, x0, working, limit, tables, F, U, G, bb, hh)
+                primal, stat, dual, step = _certify(A, B, K, w, x0, U, working, limit, tol_p, tol_s, tol_d, grad, scale)
+                probes += 1
+                if primal <= tol_p and stat <= tol_s and dual <= tol_d and step <= tol_p:
+                    return True, probes, best <= N, primal, stat, dual, step
+            direction = 1 if beyond_first else -1
+        else:
+            count = 0
+            later = False
+            earlier = False
+            for k in range(N):
+                if working[k] * grad[k] > tol_d * scale[k]:
+                    count += 1
+                    if k > b:
+                        later = True
+                    elif k < b:
+                        earlier = True
+            if count < best:
+                best = count
+                for k in range(N):
+                    closest[k] = working[k]
+            if later == earlier:
+                break
+            direction = 1 if later else -1
+        if direction > 0:
+            lo = b + 1
+        else:
+            hi = b - 1
+    return False, probes, best <= N, primal, stat, dual, step
 
 
 _COMPILED = []
@@ -384,13 +887,19 @@ def _compile() -> None:
     x0 = np.zeros(_NX)
     working = np.array([1, 0], dtype=np.int8)
     U, G, bb, hh, grad, scale = np.empty(2), np.empty((2, _NX)), np.empty(2), np.empty(2), np.empty(2), np.empty(2)
-    Ps, ps = np.zeros((3, _NX, _NX)), np.zeros((3, _NX))
-    _riccati(A, B, K, A, 1.0, x0, working, 1.0, 1, Ps, ps, U, G, bb, hh)
+    tables, F = _run_tables(A, B, K, 1.0, 2), np.zeros((2, _NX))
+    _lqr_rollout(A, B, K, x0, U)
+    _riccati_runs(A, B, K, A, 1.0, x0, working, 1.0, tables, F, U, G, bb, hh)
     _kkt(A, B, K, 1.0, x0, U, working, 1.0, grad, scale)
-    history = np.empty((1, 2), dtype=np.int8)
-    _active_set(
-        A, B, K, A, 1.0, x0, working, 1.0, 1, True, 1e-9, 1e-7, 1e-9, Ps, ps, U, G, bb, hh, grad, scale, history
+    _kkt_head(A, B, K, 1.0, x0, U, working, 1.0, grad, scale, 0)
+    _certify(A, B, K, 1.0, x0, U, working, 1.0, 1e-9, 1e-7, 1e-9, grad, scale)
+    _saturated(A, B, K, 1.0, x0, 1.0, 1, 1e-9, 1e-7, 1e-9, U.copy(), working.copy(), grad, scale)
+    tol = (1e-9, 1e-7, 1e-9)
+    _switch_search(
+        A, B, K, A, 1.0, x0, 1.0, 1, -1, *tol, tables, F, U, G, bb, hh, grad, scale, working.copy(), working.copy()
     )
+    history = np.empty((1, 2), dtype=np.int8)
+    _active_set(A, B, K, A, 1.0, x0, working, 1.0, 1, True, *tol, tables, F, U, G, bb, hh, grad, scale, history)
     _COMPILED.append(True)
 
 
@@ -446,7 +955,7 @@ class ExactMpcQp:
         max_run_iterations: int | None = None,
         tol_primal: float = 1e-9,
         tol_stationarity: float = 1e-7,
-        tol_dual: float = 1e-9,
+        tol_dual: float = 1e-12,
     ):
         """
         Args:
@@ -484,6 +993,16 @@ class ExactMpcQp:
             F[k] = row
             row = row @ self.Ac
         self.F = F
+        self._tables = _run_tables(self.A, self.B, self.K, self.weight, N)
+        # The last step of a plan saturated at s * limit: x_{N-1} = A^{N-1} x0 + s limit sum_{j<N-1} A^j B. Its
+        # multiplier has the right sign only if the LQR input there, -K x_{N-1}, is beyond s * limit too: a
+        # necessary condition, checked in O(1) before the saturated plans' certificates.
+        power, total = np.eye(n), np.zeros(n)
+        for _ in range(N - 1):
+            total = total + power @ self.B
+            power = self.A @ power
+        self._last_row = -self.K @ power  # -K A^{N-1} (4,)
+        self._last_gain = float(-self.K @ total)  # -K sum A^j B, 1
         self.max_pdas_iterations = int(max_pdas_iterations)
         self.max_run_iterations = 2 * N + 10 if max_run_iterations is None else int(max_run_iterations)
         self.max_short_run_iterations = 10  # stage 5a, before the switch search
@@ -533,29 +1052,21 @@ class ExactMpcQp:
         grad, scale = np.empty(N), np.empty(N)
         U = np.ascontiguousarray(U, dtype=float)
         working = np.ascontiguousarray(working, dtype=np.int8)
-        primal, stat, dual = _kkt(self.A, self.B, self.K, self.weight, x0, U, working, self.limit, grad, scale)
-        if stat <= self.tol_s or primal > self.tol_p:
-            return primal, stat, dual, 0.0
-        free = working == 0
-        stiff = np.flatnonzero(free & (np.abs(grad) > self.tol_s * scale))
-        if stiff.size > 8:
-            return primal, stat, dual, np.inf
-        zeros_x, zeros_w = np.zeros(_NX), np.zeros(N, dtype=np.int8)
-        columns = np.empty((stiff.size, N))
-        col_scale = np.empty(N)
-        for i, j in enumerate(stiff):
-            unit = np.zeros(N)
-            unit[j] = 1.0
-            _kkt(self.A, self.B, self.K, self.weight, zeros_x, unit, zeros_w, np.inf, columns[i], col_scale)
-        d = np.linalg.solve(columns[:, stiff].T, -grad[stiff])
-        refined = grad + d @ columns
-        refined_scale = scale + np.abs(d) @ np.abs(columns)
-        moved = U[stiff] + d
-        primal = max(primal, float(np.max(np.abs(moved) - self.limit, initial=0.0)))
-        ratio = refined / refined_scale
-        stat = float(np.max(np.abs(ratio[free]), initial=0.0))
-        dual = float(np.max(working[~free] * ratio[~free], initial=0.0))
-        return primal, stat, max(dual, 0.0), float(np.abs(d).max())
+        return _certify(
+            self.A,
+            self.B,
+            self.K,
+            self.weight,
+            x0,
+            U,
+            working,
+            self.limit,
+            self.tol_p,
+            self.tol_s,
+            self.tol_d,
+            grad,
+            scale,
+        )
 
     def certified(self, residuals: tuple[float, float, float, float]) -> bool:
         """Whether KKT residuals (from :meth:`kkt`) certify the plan as the QP's optimum."""
@@ -566,10 +1077,11 @@ class ExactMpcQp:
         """The exact minimiser with the working set's steps held (the recursion alone, not certified)."""
         N = self.horizon
         U, G, bb, hh = np.empty(N), np.empty((N, _NX)), np.empty(N), np.empty(N)
-        Ps, ps = np.zeros((N + 1, _NX, _NX)), np.zeros((N + 1, _NX))
         w = np.ascontiguousarray(working, dtype=np.int8)
-        x0 = np.asarray(x0, float)
-        _riccati(self.A, self.B, self.K, self.Ac, self.weight, x0, w, self.limit, N - 1, Ps, ps, U, G, bb, hh)
+        x0 = np.ascontiguousarray(x0, dtype=float)
+        _riccati_runs(
+            self.A, self.B, self.K, self.Ac, self.weight, x0, w, self.limit, self._tables, self.F, U, G, bb, hh
+        )
         return U
 
     def solve(self, x0: np.ndarray, warm: np.ndarray | None = None):
@@ -596,9 +1108,11 @@ class ExactMpcQp:
         if not np.all(np.isfinite(f)):
             return None, zeros, ExactMpcInfo(0, np.inf, np.inf, np.inf, np.inf, True, "none", "non-finite state")
         if np.abs(f).max() <= self.limit + self.tol_p:
-            res = self.kkt(x0, f, zeros)
+            U_lqr = np.empty(N)
+            _lqr_rollout(self.A, self.B, self.K, x0, U_lqr)
+            res = self.kkt(x0, U_lqr, zeros)
             if self.certified(res):
-                return f, zeros, ExactMpcInfo(0, *res, False, "lqr", "certified")
+                return U_lqr, zeros, ExactMpcInfo(0, *res, False, "lqr", "certified")
         start = np.zeros(N, dtype=np.int8)
         if warm is not None and np.any(warm[1:] != 0):
             start[: N - 1] = warm[1:].astype(np.int8)
@@ -607,13 +1121,12 @@ class ExactMpcQp:
             start[f < -self.limit] = -1
         U = np.empty(N)
         G, bb, hh = np.empty((N, _NX)), np.empty(N), np.empty(N)
-        Ps, ps = np.zeros((N + 1, _NX, _NX)), np.zeros((N + 1, _NX))
         grad, scale = np.empty(N), np.empty(N)
         history = np.empty((max(self.max_pdas_iterations, self.max_run_iterations), N), dtype=np.int8)
         iterations, why = 0, []
 
         def run(working, cap, one_per_run):
-            status, its, primal, stat, dual = _active_set(
+            status, its, primal, stat, dual, step = _active_set(
                 self.A,
                 self.B,
                 self.K,
@@ -627,8 +1140,8 @@ class ExactMpcQp:
                 self.tol_p,
                 self.tol_s,
                 self.tol_d,
-                Ps,
-                ps,
+                self._tables,
+                self.F,
                 U,
                 G,
                 bb,
@@ -637,13 +1150,37 @@ class ExactMpcQp:
                 scale,
                 history,
             )
-            res = (primal, stat, dual, 0.0)
-            if status == _INEXACT:
-                res = self.kkt(x0, U, working)
-                if self.certified(res):
-                    status = _CERTIFIED
-            return status, its, res
+            return status, its, (primal, stat, dual, step)
 
+        # Stage 3 (first when cold or the warm start is saturated: two certificates, no recursion): the whole
+        # horizon at one bound.
+        saturated_first = warm is None or not np.any(start[: N - 1] == 0)
+        last = float(self._last_row @ x0)
+        margin = 1e-6 * self.limit
+        if saturated_first and (
+            last + self.limit * self._last_gain >= self.limit - margin
+            or last - self.limit * self._last_gain <= -self.limit + margin
+        ):
+            U_sat, W_sat = np.empty(N), np.empty(N, dtype=np.int8)
+            sign, *res = _saturated(
+                self.A,
+                self.B,
+                self.K,
+                self.weight,
+                x0,
+                self.limit,
+                1 if f[0] > 0 else -1,
+                self.tol_p,
+                self.tol_s,
+                self.tol_d,
+                U_sat,
+                W_sat,
+                grad,
+                scale,
+            )
+            iterations += 1 if sign == (1 if f[0] > 0 else -1) else 2
+            if sign != 0:
+                return U_sat, W_sat, ExactMpcInfo(iterations, *res, False, "saturated", "certified")
         # Stage 2: primal-dual iterations.
         working = start.copy()
         status, its, res = run(working, self.max_pdas_iterations, False)
@@ -651,17 +1188,6 @@ class ExactMpcQp:
         if status == _CERTIFIED:
             return U, working, ExactMpcInfo(iterations, *res, False, "pdas", "certified")
         why.append(f"pdas: {_STATUS_TEXT[status]}")
-        # Stage 3: the whole horizon at one bound.
-        for sign in (1, -1):
-            working = np.full(N, sign, dtype=np.int8)
-            res = self.kkt(x0, np.full(N, sign * self.limit), working)
-            iterations += 1
-            if self.certified(res):
-                return (
-                    np.full(N, sign * self.limit),
-                    working,
-                    ExactMpcInfo(iterations, *res, False, "saturated", "certified"),
-                )
         # Stage 5a: a few one-per-run iterations (they finish most plans that are no single switch).
         working = start.copy()
         short = min(self.max_short_run_iterations, self.max_run_iterations)
@@ -674,13 +1200,23 @@ class ExactMpcQp:
         families = [(first, 0), (first, -first), (-first, first)]
         if np.any(start == -first):  # the start already switches: that family first
             families[0], families[1] = families[1], families[0]
+        nearest = []
         for sign, tail in families:
-            found, its = self._switch_search(x0, sign, tail)
+            found, its, closest = self._switch_search(x0, sign, tail)
             iterations += its
             if found is not None:
                 U_found, working_found, res = found
                 return U_found, working_found, ExactMpcInfo(iterations, *res, False, "switch", "certified")
+            if closest is not None:
+                nearest.append(closest)
         why.append("switch: none certified")
+        # Stage 4b: primal-dual iterations from the closest probes (a switch found, the rest of W off by a few).
+        for closest in nearest:
+            working_near = closest.copy()
+            status_near, its, res = run(working_near, self.max_pdas_iterations, False)
+            iterations += its
+            if status_near == _CERTIFIED:
+                return U, working_near, ExactMpcInfo(iterations, *res, False, "switch+pdas", "certified")
         # Stage 5b: the rest of the one-per-run iterations, from where 5a stopped.
         if status != _CYCLE:
             status, its, res = run(working, self.max_run_iterations - short, True)
@@ -704,7 +1240,7 @@ class ExactMpcQp:
             why.append("daqp: failed")
         return None, zeros, ExactMpcInfo(iterations, primal, stat, dual, np.inf, True, "none", "; ".join(why))
 
-    def _switch_search(self, x0: np.ndarray, first: int, tail: int, guess: int | None = None):
+    def _switch_search(self, x0: np.ndarray, first: int, tail: int):
         """Search over one switch: W_b holds steps < b at ``first`` * limit, frees step b, and holds the rest at
         ``tail`` * limit (tail = -first: the shape of the optimal plans of most states the linear MPC cannot
         bring back) or frees them (tail = 0: a saturated start, then the approach).
@@ -713,78 +1249,44 @@ class ExactMpcQp:
         a warm start's switch is far off); here each probe says which way it must move: the free step beyond the
         first run's bound -> later, beyond the second's -> earlier (then the plan with that step held is tried
         too: a switch with no free step); within the bounds, a wrong multiplier in the second run -> later, in the
-        first -> earlier. Bisection over b (from ``guess`` if given: steps of 1, 2, 4, ... until the direction
-        turns, then bisection; measured slower here, so not used). Nothing
+        first -> earlier. Bisection over b (compiled: :func:`_switch_search`). Nothing
         guarantees that signal is monotone in b: a probe that points both ways ends the search, and only a
         certified probe is returned.
 
         Returns:
-            ((U, working, residuals) or None, probes).
+            ((U, working, residuals) or None, probes, the working set of the probe with the fewest wrong
+            multipliers among those whose free step was within the limit, or None): the start of the
+            primal-dual iterations that follow a failed search.
         """
         N = self.horizon
+        U, G, bb, hh = np.empty(N), np.empty((N, _NX)), np.empty(N), np.empty(N)
         grad, scale = np.empty(N), np.empty(N)
-        probes = [0]
-
-        def probe(b):
-            working = np.full(N, tail, dtype=np.int8)
-            working[:b] = first
-            working[b] = 0
-            U = self.plan_for(x0, working)
-            primal, stat, dual = _kkt(self.A, self.B, self.K, self.weight, x0, U, working, self.limit, grad, scale)
-            probes[0] += 1
-            res = (primal, stat, dual, 0.0)
-            if not self.certified(res) and stat > self.tol_s:
-                res = self.kkt(x0, U, working)
-            if self.certified(res):
-                return 0, (U, working, res)
-            beyond_first = first * U[b] > self.limit + self.tol_p
-            beyond_second = tail != 0 and tail * U[b] > self.limit + self.tol_p
-            if beyond_first or beyond_second:
-                if tail != 0:
-                    # The switch may have no free step: hold step b at the bound it crossed.
-                    held = working.copy()
-                    held[b] = first if beyond_first else tail
-                    U_held = self.plan_for(x0, held)
-                    res = self.kkt(x0, U_held, held)
-                    probes[0] += 1
-                    if self.certified(res):
-                        return 0, (U_held, held, res)
-                return (1 if beyond_first else -1), None
-            wrong = working * grad > self.tol_d * scale
-            later, earlier = bool(np.any(wrong[b + 1 :])), bool(np.any(wrong[:b]))
-            return (None if later == earlier else 1 if later else -1), None
-
-        lo, hi = 0, N - 1
-        if guess is not None:
-            b = min(max(int(guess), 0), N - 1)
-            direction, found = probe(b)
-            if direction is None or found is not None:
-                return found, probes[0]
-            lo, hi = (b + 1, N - 1) if direction > 0 else (0, b - 1)
-        step = 1
-        while guess is not None and lo <= hi:  # gallop away from the guess until the direction turns
-            c = b + direction * step
-            if not lo <= c <= hi:
-                break
-            d, found = probe(c)
-            if d is None or found is not None:
-                return found, probes[0]
-            if d != direction:
-                lo, hi = (b + 1, c - 1) if direction > 0 else (c + 1, b - 1)
-                break
-            b = c
-            lo, hi = (b + 1, hi) if direction > 0 else (lo, b - 1)
-            step *= 2
-        while lo <= hi:
-            c = (lo + hi) // 2
-            d, found = probe(c)
-            if d is None or found is not None:
-                return found, probes[0]
-            if d > 0:
-                lo = c + 1
-            else:
-                hi = c - 1
-        return None, probes[0]
+        working, closest = np.empty(N, dtype=np.int8), np.empty(N, dtype=np.int8)
+        found, probes, has_closest, *res = _switch_search(
+            self.A,
+            self.B,
+            self.K,
+            self.Ac,
+            self.weight,
+            x0,
+            self.limit,
+            int(first),
+            int(tail),
+            self.tol_p,
+            self.tol_s,
+            self.tol_d,
+            self._tables,
+            self.F,
+            U,
+            G,
+            bb,
+            hh,
+            grad,
+            scale,
+            working,
+            closest,
+        )
+        return ((U, working, tuple(res)) if found else None), probes, (closest if has_closest else None)
 
     def condensed(self) -> tuple[np.ndarray, np.ndarray]:
         """The condensed pre-stabilised QP's data: (L (N, N), F (N, 4)) with u = F x0 + L v.
