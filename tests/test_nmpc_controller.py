@@ -129,6 +129,30 @@ def test_near_upright_with_the_limit_inactive_the_first_input_tends_to_the_lqrs(
     assert all(1e-3 < g < 5e-3 for g in coarse)
 
 
+def test_r_scale_weights_the_plans_input_and_the_limit_near_upright_is_that_weights_lqr():
+    # With h = dt and r_scale = 10 the NMPC plans with R' = 10 R: near upright its first input
+    # tends to the DLQR designed with (Q, 10 R) on the exact ZOH model (the gap is RK4's
+    # discretisation error, measured 1.1e-6 relative at s = 1e-3 with r_scale 1, so 1e-5), and is
+    # far from the scenario's own DLQR (Q, R): the two gains differ by ~20% here, so a field that
+    # did not reach the plan fails the first check.
+    from pydrake.systems.controllers import DiscreteTimeLinearQuadraticRegulator
+
+    from acrobot_drake.linearization import discretize, linearize_upright
+
+    _, design, controller = _controller(controller_configs={"nmpc": NmpcConfig(h=0.01, r_scale=10.0)})
+    assert controller.rti.R == 10.0 * float(design.R[0, 0])
+    A, B = linearize_upright()
+    Ad, Bd = discretize(A, B, 0.01)
+    K10, _ = DiscreteTimeLinearQuadraticRegulator(Ad, Bd, design.Q, 10.0 * design.R)
+    x = 1e-3 * np.array([0.6, -0.3, -0.5, 0.55])
+    context = controller.CreateDefaultContext()
+    controller.get_input_port().FixValue(context, x)
+    u = controller.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).get_value()[0]
+    u10, u1 = -K10[0] @ x, -design.K[0] @ x
+    assert abs(u - u10) <= 1e-5 * abs(u10)
+    assert abs(u - u1) > 0.05 * abs(u1)
+
+
 def test_a_plan_across_the_wrap_is_moved_by_whole_turns_with_its_dynamics_unchanged():
     # The controller sees q1 wrapped to [-pi, pi]: a plan predicted to q1 = pi - 0.01 meets a
     # measurement of -pi + 0.02. Moved by -2 pi in q1 (q2 not), node 0 is within pi of x, and the
@@ -154,7 +178,15 @@ def test_a_plan_across_the_wrap_is_moved_by_whole_turns_with_its_dynamics_unchan
 
 
 def test_validation_names_the_field():
-    for config, field in ((NmpcConfig(h=0.005), "h"), (NmpcConfig(horizon=1), "horizon")):
+    for config, field in (
+        (NmpcConfig(h=0.005), "h"),
+        (NmpcConfig(horizon=1), "horizon"),
+        (NmpcConfig(r_scale=0.0), "r_scale"),
+        (NmpcConfig(r_scale=float("nan")), "r_scale"),
+        (NmpcConfig(sqp_iterations=0), "sqp_iterations"),
+        (NmpcConfig(sqp_iterations=6), "sqp_iterations"),
+        (NmpcConfig(sqp_iterations=1.5), "sqp_iterations"),
+    ):
         sc = _scenario(controllers=["nmpc_x"], controller_configs={"nmpc_x": config})
         with pytest.raises(ScenarioError, match=rf"controller_configs\.nmpc_x\.{field}\b"):
             validate(sc)

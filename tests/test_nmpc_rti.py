@@ -104,6 +104,29 @@ def test_rti_iterated_to_convergence_equals_the_converged_reference(nmpc, x0, mi
     assert np.abs(plan.U - memory.U).max() <= 1e-9
 
 
+def test_sqp_iterations_per_step_converge_to_the_nlps_first_input(model, nmpc):
+    # A step with k SQP iterations from a cold start is k Gauss-Newton iterations from the
+    # clipped-LQR rollout. From [0, 0, 0.03, 0] the converged plan's first input is just inside
+    # the limit (2.9799 N*m; from the saturated states above u_0 is the limit for one iteration
+    # and for many alike), the iteration converges linearly, so 12 iterations reach the fixed
+    # point's first input to 1e-9 N*m, while one iteration (the RTI) is measurably away from it
+    # (measured 1.04e-3 N*m; > 1e-4, else this test would not tell the option works).
+    x0 = np.array([0.0, 0.0, 0.03, 0.0])
+    memory = nmpc.lqr_rollout(x0)
+    for _ in range(20):
+        memory, _ = nmpc.iterate(x0, memory)
+    u_fixed = memory.U[0]
+    many = RtiNmpc(model=model, Q=Q, R=R, torque_limit=LIMIT, sqp_iterations=12)
+    u_many, _, info = many.step(x0, None)
+    assert info["sqp_iterations"] == 12 and not info["reset"]
+    assert abs(u_many - u_fixed) <= 1e-9
+    u_one, _, info_one = nmpc.step(x0, None)
+    assert info_one["sqp_iterations"] == 1
+    assert abs(u_one - u_fixed) > 1e-4
+    with pytest.raises(ValueError, match="sqp_iterations"):
+        RtiNmpc(model=model, Q=Q, R=R, torque_limit=LIMIT, sqp_iterations=0)
+
+
 def _rk4_discretisation(A, B, h):
     """The RK4 one-step map of xdot = A x + B u with u held: Taylor of e^{Ah} to 4th order."""
     Ah = A * h

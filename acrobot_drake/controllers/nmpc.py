@@ -8,8 +8,11 @@ rad/s, u in N*m)::
 
 on the grid Delta_0 = dt, Delta_k = h (k >= 1), with the scenario's Q, R (per dt) and torque
 limit, the URDF plant's analytic model, and P the DARE of the RK4 model at step h (times
-``terminal_scale``); docs/nmpc.md has the formulation. The QP is a Drake MathematicalProgram
-built once and updated, solved by DAQP on its data and accepted only with a KKT certificate.
+``terminal_scale``); docs/nmpc.md has the formulation. Two options, both off by default
+(measured in docs/nmpc.md: neither enlarged the region on the default slice at 3 N*m): the plan's
+input weight ``r_scale * R`` (the cost metric keeps R) and ``sqp_iterations`` > 1 per step.
+The QP is a Drake MathematicalProgram built once and updated, solved by DAQP on its data and
+accepted only with a KKT certificate.
 
 **Memory in the Context.** What the RTI carries from one step to the next, the shifted plan
 (X (N + 1, 4), U (N,)) and the QP's multipliers (N,) (their signs are the working set), is one
@@ -51,6 +54,8 @@ from acrobot_drake.state import ANGLE_INDICES
 UNLIMITED_BOUND = 1e6
 #: The largest horizon accepted (intervals): the condensed QP is dense, N x N.
 MAX_HORIZON = 400
+#: The most SQP iterations per control step accepted (each costs about one RTI step of CPU).
+MAX_SQP_ITERATIONS = 5
 
 
 @dataclasses.dataclass
@@ -63,11 +68,18 @@ class NmpcConfig:
             h >= dt.
         terminal_scale: P is this times the DARE solution of the RK4 model at step h (> 0;
             1 keeps the DARE itself).
+        r_scale: the NMPC plans with the input weight r_scale * R (> 0), R the scenario's; the
+            terminal DARE uses the same weight. A design choice of this controller: the cost
+            metric every controller is scored with keeps the scenario's R.
+        sqp_iterations: Gauss-Newton SQP iterations per control step (1..MAX_SQP_ITERATIONS;
+            1 is the real-time iteration).
     """
 
     horizon: int = 50
     h: float = 0.02
     terminal_scale: float = 1.0
+    r_scale: float = 1.0
+    sqp_iterations: int = 1
 
 
 class NmpcController(DiscreteController):
@@ -96,12 +108,13 @@ class NmpcController(DiscreteController):
         self._rti = RtiNmpc(
             model=model if model is not None else AcrobotModel.from_plant(),
             Q=design.Q,
-            R=float(design.R[0, 0]),
+            R=config.r_scale * float(design.R[0, 0]),
             torque_limit=limit,
             dt=dt,
             h=config.h,
             horizon=config.horizon,
             terminal_scale=config.terminal_scale,
+            sqp_iterations=config.sqp_iterations,
         )
         N = self._rti.N
         self._memory_index = self.DeclareDiscreteState((N + 1) * 4 + 2 * N)
@@ -179,6 +192,8 @@ def _validate(config: NmpcConfig, *, scenario, label: str) -> None:
     check_int(config.horizon, f"{label}.horizon", minimum=2, maximum=MAX_HORIZON)
     check_positive(config.h, f"{label}.h")
     check_positive(config.terminal_scale, f"{label}.terminal_scale")
+    check_positive(config.r_scale, f"{label}.r_scale")
+    check_int(config.sqp_iterations, f"{label}.sqp_iterations", minimum=1, maximum=MAX_SQP_ITERATIONS)
     if config.h < scenario.dt:
         raise ScenarioError(
             f"{label}.h ({config.h!r} s) must be at least the control period dt ({scenario.dt!r} s): the first "
@@ -194,10 +209,12 @@ def _describe(config: NmpcConfig, *, design: Design, scenario) -> str:
         else f"no torque limit (bound {UNLIMITED_BOUND:g} N*m, never active)"
     )
     scale = "" if config.terminal_scale == 1.0 else f" x {config.terminal_scale:g}"
+    weight = "" if config.r_scale == 1.0 else f", input weight {config.r_scale:g} R"
+    iterations = "one SQP step" if config.sqp_iterations == 1 else f"{config.sqp_iterations} SQP steps"
     return (
         f"RTI NMPC: {config.horizon} RK4 intervals (dt, then h = {config.h:g} s; {span:g} s), DARE terminal cost"
-        f"{scale}, {limit}; one SQP step per period, QP by DAQP with a KKT certificate; fallback: reset to a "
-        "clipped-LQR plan."
+        f"{scale}{weight}, {limit}; {iterations} per period, QP by DAQP with a KKT certificate; fallback: reset to "
+        "a clipped-LQR plan."
     )
 
 

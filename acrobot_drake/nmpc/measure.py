@@ -1,7 +1,8 @@
 """Measures the RTI NMPC in a plain closed loop on the RK4 model (no Drake diagram).
 
     python -m acrobot_drake.nmpc.measure [--x0 Q1 Q1DOT Q2 Q2DOT ...] [--torque-limit NM]
-        [--duration S] [--rays] [--python-recursions]
+        [--duration S] [--rays] [--python-recursions] [--horizon N] [--h S] [--r-scale X]
+        [--terminal-scale X] [--sqp-iterations K]
 
 For each x0: CPU time per control step (``time.process_time``, and wall time), median / p90 /
 p99 / max, the median of each phase, QP iterations, resets, and whether it balances
@@ -77,6 +78,10 @@ def main(argv=None) -> int:
     parser.add_argument("--torque-limit", type=float, default=3.0)
     parser.add_argument("--duration", type=float, default=5.0)
     parser.add_argument("--terminal-scale", type=float, default=1.0)
+    parser.add_argument("--horizon", type=int, default=50, help="N, shooting intervals")
+    parser.add_argument("--h", type=float, default=0.02, help="s, every interval after the first")
+    parser.add_argument("--r-scale", type=float, default=1.0, help="the NMPC plans with R times this")
+    parser.add_argument("--sqp-iterations", type=int, default=1, help="SQP iterations per control step")
     parser.add_argument("--rays", action="store_true")
     parser.add_argument("--python-recursions", action="store_true", help="time without numba")
     args = parser.parse_args(argv)
@@ -86,12 +91,25 @@ def main(argv=None) -> int:
         rti._riccati, rti._forward = rti._riccati_py, rti._forward_py
     model = AcrobotModel.from_plant()
     limit = args.torque_limit
-    nmpc = RtiNmpc(model=model, Q=Q, R=R, torque_limit=limit, terminal_scale=args.terminal_scale)
+    nmpc = RtiNmpc(
+        model=model,
+        Q=Q,
+        R=args.r_scale * R,
+        torque_limit=limit,
+        dt=DT,
+        h=args.h,
+        horizon=args.horizon,
+        terminal_scale=args.terminal_scale,
+        sqp_iterations=args.sqp_iterations,
+    )
     K = clipped_lqr_gain()
     steps = int(round(args.duration / DT))
     compiled = rti.COMPILED and not args.python_recursions
     print(f"# {platform.processor() or platform.machine()}, Python {sys.version.split()[0]}, numpy {np.__version__}")
-    print(f"# N = {nmpc.N}, h = {nmpc.h} s, dt = {DT} s, |u| <= {limit} N*m, recursions compiled: {compiled}")
+    print(
+        f"# N = {nmpc.N}, h = {nmpc.h} s, dt = {DT} s, |u| <= {limit} N*m, R x {args.r_scale:g}, terminal x "
+        f"{args.terminal_scale:g}, {nmpc.sqp_iterations} SQP iteration(s) per step, recursions compiled: {compiled}"
+    )
     all_cpu = []
     for x0 in np.reshape(args.x0, (-1, 4)):
         lqr_ok, lqr_x, _ = rollout(model, "lqr", x0, steps, limit, K)

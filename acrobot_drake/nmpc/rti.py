@@ -133,6 +133,7 @@ class RtiNmpc:
         h: float = 0.02,
         horizon: int = 50,
         terminal_scale: float = 1.0,
+        sqp_iterations: int = 1,
     ):
         """
         Args:
@@ -143,7 +144,12 @@ class RtiNmpc:
             dt: control period, s: the first interval. h: the other intervals, s (dt <= h).
             horizon: N >= 2 intervals.
             terminal_scale: P is this times the DARE solution (1: the DARE itself).
+            sqp_iterations: Gauss-Newton SQP iterations per control step (>= 1; 1 is the RTI). A
+                further iteration relinearises at the previous iteration's plan; if it fails
+                (no certificate, non-finite data) the step keeps the last certified plan.
         """
+        if int(sqp_iterations) < 1:
+            raise ValueError(f"sqp_iterations must be >= 1, got {sqp_iterations!r}")
         if not (np.isfinite(torque_limit) and torque_limit > 0):
             raise ValueError(f"torque_limit must be finite and > 0 N*m, got {torque_limit!r}")
         if not (0 < dt <= h) or not np.isfinite(h):
@@ -152,6 +158,7 @@ class RtiNmpc:
             raise ValueError(f"horizon must be >= 2, got {horizon!r}")
         self.model = model
         self.N = N = int(horizon)
+        self.sqp_iterations = int(sqp_iterations)
         self.dt, self.h = float(dt), float(h)
         self.limit = float(torque_limit)
         self.Q = np.array(Q, dtype=float)
@@ -244,7 +251,8 @@ class RtiNmpc:
         Returns:
             (u, new_memory, info): u in N*m (|u| <= torque_limit always), the shifted plan for
             the next step, and a dict: ``qp_iterations``, ``reset`` (bool), ``reset_reason``,
-            ``cold_start``, ``fallback`` (clipped LQR applied), ``n_active``, ``kkt`` residuals,
+            ``cold_start``, ``fallback`` (clipped LQR applied), ``sqp_iterations`` (certified SQP
+            iterations taken; ``qp_iterations`` sums theirs), ``n_active``, ``kkt`` residuals,
             ``times`` (s, wall, per phase) and ``cpu_time`` (s, process time of the step).
         """
         cpu0, wall0 = time.process_time(), time.perf_counter()
@@ -269,6 +277,20 @@ class RtiNmpc:
                 info.update(fallback=True, qp_iterations=0)
                 plan, qp = memory, {}
         info.update(qp)
+        info["sqp_iterations"] = 0 if info["fallback"] else 1
+        if not info["fallback"]:
+            for _ in range(self.sqp_iterations - 1):
+                try:
+                    plan, qp = self.iterate(x, plan)
+                except RtiFailure as failure:
+                    # Keep the last certified plan; the step is still one of the RTI.
+                    info["extra_iteration_failure"] = str(failure)
+                    break
+                info["sqp_iterations"] += 1
+                info["qp_iterations"] += qp["qp_iterations"]
+                info.update(n_active=qp["n_active"], kkt=qp["kkt"], polished=info["polished"] or qp["polished"])
+                for name, value in qp["times"].items():
+                    info["times"][name] += value
         u = float(np.clip(plan.U[0], -self.limit, self.limit))
         if info["fallback"]:
             u = float(np.clip(-self.K_h @ x, -self.limit, self.limit))
