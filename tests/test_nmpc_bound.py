@@ -4,7 +4,7 @@ form, linearity in the torque limit, and the count on the default sweep's grid."
 import numpy as np
 
 from acrobot_drake.linearization import discretize, linearize_upright
-from acrobot_drake.nmpc.bound import NullControllableSet, grid_bound
+from acrobot_drake.nmpc.bound import NullControllableSet, grid_bound, ray_bound
 from acrobot_drake.sweep.spec import GridSlice
 
 
@@ -48,3 +48,14 @@ def test_on_the_default_grid_it_holds_the_cells_clipped_lqr_balances():
     assert cells.sum() == 107
     assert cells[2:7, 3:18].all()
     assert not cells[0].any() and not cells[8].any()
+
+
+def test_a_rays_edge_scales_with_the_limit_and_lies_on_the_sets_edge():
+    # Along +q1: the bisected radius r(5 N*m) = (5/3) r(3 N*m) (C scales with u_max), to the two
+    # bisections' 1e-8 rad each (1e-9 of the default 10 rad bracket): 3e-8 rad. Just inside /
+    # outside it the set says so.
+    d = np.array([1.0, 0.0, 0.0, 0.0])
+    r3, r5 = ray_bound(d, torque_limit=3.0), ray_bound(d, torque_limit=5.0)
+    assert abs(r5 - 5.0 / 3.0 * r3) <= 3e-8
+    bound = NullControllableSet(torque_limit=3.0)
+    assert bound.contains(0.999 * r3 * d) and not bound.contains(1.001 * r3 * d)

@@ -1,7 +1,10 @@
 """An upper estimate of any controller's region on a sweep's grid: the null-controllable set of the
 upright linearisation under the torque limit.
 
-    python -m acrobot_drake.nmpc.bound [--spec FILE] [--torque-limit NM] [--dt S] [--show]
+    python -m acrobot_drake.nmpc.bound [--spec FILE] [--torque-limit NM ...] [--dt S] [--show]
+
+prints, for each grid of the spec, the cells inside the bound, and for each ray set the radius at
+which each ray leaves it.
 
 The upright linearisation (public order, x in rad and rad/s) sampled with a zero-order hold at
 the control period dt, x_{k+1} = Ad x_k + Bd u_k with |u_k| <= u_max, has two unstable modes
@@ -85,6 +88,19 @@ def grid_bound(grid, *, torque_limit: float, dt: float = 0.01) -> np.ndarray:
     return bound.contains(states).reshape(len(ys), len(xs))
 
 
+def ray_bound(direction, *, torque_limit: float, dt: float = 0.01, max_radius: float = 10.0) -> float:
+    """The radius s at which s * d / |d| leaves C along the ray d (4,), to 1e-9 of max_radius (C is
+    convex and contains upright, so the ray meets its edge once)."""
+    bound = NullControllableSet(torque_limit=torque_limit, dt=dt)
+    d = np.asarray(direction, dtype=float)
+    d = d / np.linalg.norm(d)
+    lo, hi = 0.0, float(max_radius)
+    while hi - lo > 1e-9 * max_radius:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if bound.contains(mid * d) else (lo, mid)
+    return lo
+
+
 def main(argv=None) -> int:
     from acrobot_drake.sweep.spec import load_spec
 
@@ -107,6 +123,13 @@ def main(argv=None) -> int:
             )
             if args.show:
                 print("\n".join("".join("#" if v else "." for v in row) for row in cells[::-1]))
+    for rays in spec.rays:
+        for limit in limits:
+            radii = [ray_bound(d, torque_limit=limit, dt=args.dt) for d in rays.unit_directions()]
+            print(
+                f"rays {rays.name or 'rays'}, {limit:g} N*m: the linear bound's radius per direction "
+                f"{[round(r, 4) for r in radii]}, median {np.median(radii):.4f}"
+            )
     return 0
 
 

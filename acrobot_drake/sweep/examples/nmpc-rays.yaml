@@ -1,6 +1,6 @@
 # Radius of the balancing region along rays from upright at 3 and 5 N*m, clipped LQR against the
 # NMPC: the two directions of the band q2 ~ -2.3 q1 and a fan of 12 in the (q1, q2) plane (zero
-# speeds), bisection to 0.8 / 64 = 0.0125 (the norm of the mixed rad vector).
+# speeds), bisection to 0.8 / 1024 = 0.00078 (the norm of the mixed rad vector).
 name: nmpc-rays
 description: "ROA radius along rays from upright at 3 and 5 N*m, lqr and nmpc"
 base: torque-limited
@@ -17,4 +17,4 @@ rays:
     fan_num: 12
     method: bisection
     max_radius: 0.8
-    bisection_steps: 6
+    bisection_steps: 10
