@@ -153,6 +153,48 @@ def test_r_scale_weights_the_plans_input_and_the_limit_near_upright_is_that_weig
     assert abs(u - u1) > 0.05 * abs(u1)
 
 
+def test_delay_compensation_plans_from_the_state_one_period_ahead_under_the_last_torque():
+    # Two updates of a Context: the second reads the torque the first computed (held in the
+    # controller's u state, the one a delayed loop is applying now) and plans from
+    # RK4(x, u_previous, dt), the model one period ahead: its torque equals the core's step from
+    # that state and the first plan's memory, bit for bit, and differs from planning from x
+    # itself by more than 1e-3 N*m (else the check could not tell them apart).
+    _, _, controller = _controller(controller_configs={"nmpc": NmpcConfig(delay_compensation=True)})
+    rti = controller.rti
+    x = np.array([0.002, 0.01, -0.004, 0.02])  # u 2.22 then 1.80 N*m (2.17 from x itself): unsaturated
+    context = controller.CreateDefaultContext()
+    controller.get_input_port().FixValue(context, x)
+    first = controller.EvalUniquePeriodicDiscreteUpdate(context)
+    u0 = first.get_vector(0).get_value()[0]
+    # First update: nothing computed yet, the held torque is 0.
+    u_ref, memory, _ = rti.step(rti.model.rk4_step(x, 0.0, rti.dt), None)
+    assert u0 == u_ref
+    context.SetDiscreteState(first)
+    u1 = controller.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).get_value()[0]
+    ahead = rti.model.rk4_step(x, u0, rti.dt)
+    u1_ref, _, _ = rti.step(ahead, on_branch_of(memory, ahead))
+    assert u1 == u1_ref
+    u1_plain, _, _ = rti.step(x, on_branch_of(memory, x))
+    assert abs(u1 - u1_plain) > 1e-3
+
+
+@pytest.mark.slow
+def test_with_a_one_period_delay_the_compensating_nmpc_balances_where_the_plain_one_falls():
+    # From [0, 0, 0.06, 0] at 3 N*m with the torque applied one period late (measured with
+    # examples/nmpc-robustness-delay.yaml): the NMPC planning from the measurement falls, the one
+    # planning from the state one period ahead balances.
+    configs = {"nmpc_delay": NmpcConfig(delay_compensation=True)}
+    sc = _scenario(
+        x0=[0.0, 0.0, 0.06, 0.0],
+        computation_delay=True,
+        controllers=["nmpc", "nmpc_delay"],
+        controller_configs=configs,
+    )
+    metrics = run_comparison(scenario=sc).metrics
+    assert not metrics["nmpc"]["success"]
+    assert metrics["nmpc_delay"]["success"]
+
+
 def test_a_plan_across_the_wrap_is_moved_by_whole_turns_with_its_dynamics_unchanged():
     # The controller sees q1 wrapped to [-pi, pi]: a plan predicted to q1 = pi - 0.01 meets a
     # measurement of -pi + 0.02. Moved by -2 pi in q1 (q2 not), node 0 is within pi of x, and the
@@ -186,6 +228,7 @@ def test_validation_names_the_field():
         (NmpcConfig(sqp_iterations=0), "sqp_iterations"),
         (NmpcConfig(sqp_iterations=6), "sqp_iterations"),
         (NmpcConfig(sqp_iterations=1.5), "sqp_iterations"),
+        (NmpcConfig(delay_compensation=1), "delay_compensation"),
     ):
         sc = _scenario(controllers=["nmpc_x"], controller_configs={"nmpc_x": config})
         with pytest.raises(ScenarioError, match=rf"controller_configs\.nmpc_x\.{field}\b"):

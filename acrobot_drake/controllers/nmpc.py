@@ -42,7 +42,7 @@ import math
 
 import numpy as np
 
-from acrobot_drake.checks import ScenarioError, check_int, check_positive
+from acrobot_drake.checks import ScenarioError, check_bool, check_int, check_positive
 from acrobot_drake.controllers.base import ControllerKind, DiscreteController, Step
 from acrobot_drake.design import Design
 from acrobot_drake.nmpc.model import AcrobotModel
@@ -73,6 +73,11 @@ class NmpcConfig:
             metric every controller is scored with keeps the scenario's R.
         sqp_iterations: Gauss-Newton SQP iterations per control step (1..MAX_SQP_ITERATIONS;
             1 is the real-time iteration).
+        delay_compensation: for a loop with a one-period computation delay (the scenario's
+            ``computation_delay``), where the torque computed at t_k acts on [t_{k+1}, t_{k+2}):
+            each step first predicts x(t_{k+1}) from the measurement with the model under the
+            torque it computed the step before (the one acting now), and plans from there. Wrong
+            for a loop without the delay; off by default.
     """
 
     horizon: int = 50
@@ -80,6 +85,7 @@ class NmpcConfig:
     terminal_scale: float = 1.0
     r_scale: float = 1.0
     sqp_iterations: int = 1
+    delay_compensation: bool = False
 
 
 class NmpcController(DiscreteController):
@@ -104,6 +110,7 @@ class NmpcController(DiscreteController):
         """
         super().__init__(dt=dt)
         self._design = design
+        self._delay_compensation = bool(config.delay_compensation)
         limit = design.torque_limit if math.isfinite(design.torque_limit) else UNLIMITED_BOUND
         self._rti = RtiNmpc(
             model=model if model is not None else AcrobotModel.from_plant(),
@@ -133,16 +140,25 @@ class NmpcController(DiscreteController):
             return None
         return RtiMemory.from_vector(context.get_discrete_state(self._memory_index).get_value(), self._rti.N)
 
-    def advance(self, x: np.ndarray, memory: RtiMemory | None) -> tuple[Step, RtiMemory, dict]:
+    def advance(self, x: np.ndarray, memory: RtiMemory | None, u_previous: float = 0.0) -> tuple[Step, RtiMemory, dict]:
         """One control step on plain data, exactly as the update computes it (the benchmark
         replays a closed-loop run with it).
 
         Args:
             x: (4,) public state, rad and rad/s. memory: the previous step's, or None (cold).
+            u_previous: N*m, the torque this controller computed at the previous step (0 before
+                the first); used only with ``delay_compensation``.
 
         Returns:
             (the step, the next memory, the RTI's info dict).
         """
+        if self._delay_compensation and np.all(np.isfinite(x)):
+            # The torque computed last step acts over the coming period: plan from where it
+            # takes the acrobot (angles wrapped again, as measured ones are).
+            x = self._rti.model.rk4_step(np.asarray(x, dtype=float), float(u_previous), self._rti.dt)
+            for i in ANGLE_INDICES:
+                if abs(x[i]) > np.pi:
+                    x[i] = (x[i] + np.pi) % (2.0 * np.pi) - np.pi
         u, memory, info = self._rti.step(x, on_branch_of(memory, x))
         if info["fallback"]:
             # The retry failed too (or x is not finite): the scenario's clipped LQR.
@@ -150,7 +166,8 @@ class NmpcController(DiscreteController):
         return Step(u, fallback=bool(info["reset"])), memory, info
 
     def _compute(self, context, x, discrete_state) -> Step:
-        step, memory, info = self.advance(x, self.memory(context))
+        u_previous = context.get_discrete_state(self._u_index).get_value()[0]
+        step, memory, info = self.advance(x, self.memory(context), u_previous)
         discrete_state.get_mutable_vector(self._memory_index).SetFromVector(memory.to_vector())
         discrete_state.get_mutable_vector(self._started_index).SetAtIndex(0, 1.0)
         resets = context.get_discrete_state(self._stats_index).get_value()[1] + (1.0 if info["reset"] else 0.0)
@@ -194,6 +211,7 @@ def _validate(config: NmpcConfig, *, scenario, label: str) -> None:
     check_positive(config.terminal_scale, f"{label}.terminal_scale")
     check_positive(config.r_scale, f"{label}.r_scale")
     check_int(config.sqp_iterations, f"{label}.sqp_iterations", minimum=1, maximum=MAX_SQP_ITERATIONS)
+    check_bool(config.delay_compensation, f"{label}.delay_compensation")
     if config.h < scenario.dt:
         raise ScenarioError(
             f"{label}.h ({config.h!r} s) must be at least the control period dt ({scenario.dt!r} s): the first "
@@ -211,6 +229,8 @@ def _describe(config: NmpcConfig, *, design: Design, scenario) -> str:
     scale = "" if config.terminal_scale == 1.0 else f" x {config.terminal_scale:g}"
     weight = "" if config.r_scale == 1.0 else f", input weight {config.r_scale:g} R"
     iterations = "one SQP step" if config.sqp_iterations == 1 else f"{config.sqp_iterations} SQP steps"
+    if config.delay_compensation:
+        iterations = "planned from the state one period ahead (delay compensation), " + iterations
     return (
         f"RTI NMPC: {config.horizon} RK4 intervals (dt, then h = {config.h:g} s; {span:g} s), DARE terminal cost"
         f"{scale}{weight}, {limit}; {iterations} per period, QP by DAQP with a KKT certificate; fallback: reset to "
