@@ -3,7 +3,7 @@
 # Delay 0 shows what the compensation costs where there is no delay (it is then wrong).
 name: nmpc-robustness-delay
 description: "P(balanced) at 3 N*m against a one-period delay: nmpc and nmpc with delay compensation"
-base: acrobot_drake/sweep/examples/nmpc-delay-scenario.yaml
+base: acrobot_drake/sweep/examples/nmpc/nmpc-delay-scenario.yaml
 duration: 5.0
 controllers: [nmpc, nmpc_delay]
 torque_limits: [3.0]
