@@ -8,8 +8,11 @@ rad/s, u in N*m)::
 
 on the grid Delta_0 = dt, Delta_k = h (k >= 1), with the scenario's Q, R (per dt) and torque
 limit, the URDF plant's analytic model, and P the DARE of the RK4 model at step h (times
-``terminal_scale``); docs/nmpc.md has the formulation. The QP is a Drake MathematicalProgram
-built once and updated, solved by DAQP on its data and accepted only with a KKT certificate.
+``terminal_scale``); docs/nmpc.md has the formulation. Two options, both off by default
+(measured in docs/nmpc.md: neither enlarged the region on the default slice at 3 N*m): the plan's
+input weight ``r_scale * R`` (the cost metric keeps R) and ``sqp_iterations`` > 1 per step.
+The QP is a Drake MathematicalProgram built once and updated, solved by DAQP on its data and
+accepted only with a KKT certificate.
 
 **Memory in the Context.** What the RTI carries from one step to the next, the shifted plan
 (X (N + 1, 4), U (N,)) and the QP's multipliers (N,) (their signs are the working set), is one
@@ -39,7 +42,7 @@ import math
 
 import numpy as np
 
-from acrobot_drake.checks import ScenarioError, check_int, check_positive
+from acrobot_drake.checks import ScenarioError, check_bool, check_int, check_positive
 from acrobot_drake.controllers.base import ControllerKind, DiscreteController, Step
 from acrobot_drake.design import Design
 from acrobot_drake.nmpc.model import AcrobotModel
@@ -51,6 +54,8 @@ from acrobot_drake.state import ANGLE_INDICES
 UNLIMITED_BOUND = 1e6
 #: The largest horizon accepted (intervals): the condensed QP is dense, N x N.
 MAX_HORIZON = 400
+#: The most SQP iterations per control step accepted (each costs about one RTI step of CPU).
+MAX_SQP_ITERATIONS = 5
 
 
 @dataclasses.dataclass
@@ -63,11 +68,24 @@ class NmpcConfig:
             h >= dt.
         terminal_scale: P is this times the DARE solution of the RK4 model at step h (> 0;
             1 keeps the DARE itself).
+        r_scale: the NMPC plans with the input weight r_scale * R (> 0), R the scenario's; the
+            terminal DARE uses the same weight. A design choice of this controller: the cost
+            metric every controller is scored with keeps the scenario's R.
+        sqp_iterations: Gauss-Newton SQP iterations per control step (1..MAX_SQP_ITERATIONS;
+            1 is the real-time iteration).
+        delay_compensation: for a loop with a one-period computation delay (the scenario's
+            ``computation_delay``), where the torque computed at t_k acts on [t_{k+1}, t_{k+2}):
+            each step first predicts x(t_{k+1}) from the measurement with the model under the
+            torque it computed the step before (the one acting now), and plans from there. Wrong
+            for a loop without the delay; off by default.
     """
 
     horizon: int = 50
     h: float = 0.02
     terminal_scale: float = 1.0
+    r_scale: float = 1.0
+    sqp_iterations: int = 1
+    delay_compensation: bool = False
 
 
 class NmpcController(DiscreteController):
@@ -92,16 +110,18 @@ class NmpcController(DiscreteController):
         """
         super().__init__(dt=dt)
         self._design = design
+        self._delay_compensation = bool(config.delay_compensation)
         limit = design.torque_limit if math.isfinite(design.torque_limit) else UNLIMITED_BOUND
         self._rti = RtiNmpc(
             model=model if model is not None else AcrobotModel.from_plant(),
             Q=design.Q,
-            R=float(design.R[0, 0]),
+            R=config.r_scale * float(design.R[0, 0]),
             torque_limit=limit,
             dt=dt,
             h=config.h,
             horizon=config.horizon,
             terminal_scale=config.terminal_scale,
+            sqp_iterations=config.sqp_iterations,
         )
         N = self._rti.N
         self._memory_index = self.DeclareDiscreteState((N + 1) * 4 + 2 * N)
@@ -120,16 +140,25 @@ class NmpcController(DiscreteController):
             return None
         return RtiMemory.from_vector(context.get_discrete_state(self._memory_index).get_value(), self._rti.N)
 
-    def advance(self, x: np.ndarray, memory: RtiMemory | None) -> tuple[Step, RtiMemory, dict]:
+    def advance(self, x: np.ndarray, memory: RtiMemory | None, u_previous: float = 0.0) -> tuple[Step, RtiMemory, dict]:
         """One control step on plain data, exactly as the update computes it (the benchmark
         replays a closed-loop run with it).
 
         Args:
             x: (4,) public state, rad and rad/s. memory: the previous step's, or None (cold).
+            u_previous: N*m, the torque this controller computed at the previous step (0 before
+                the first); used only with ``delay_compensation``.
 
         Returns:
             (the step, the next memory, the RTI's info dict).
         """
+        if self._delay_compensation and np.all(np.isfinite(x)):
+            # The torque computed last step acts over the coming period: plan from where it
+            # takes the acrobot (angles wrapped again, as measured ones are).
+            x = self._rti.model.rk4_step(np.asarray(x, dtype=float), float(u_previous), self._rti.dt)
+            for i in ANGLE_INDICES:
+                if abs(x[i]) > np.pi:
+                    x[i] = (x[i] + np.pi) % (2.0 * np.pi) - np.pi
         u, memory, info = self._rti.step(x, on_branch_of(memory, x))
         if info["fallback"]:
             # The retry failed too (or x is not finite): the scenario's clipped LQR.
@@ -137,7 +166,8 @@ class NmpcController(DiscreteController):
         return Step(u, fallback=bool(info["reset"])), memory, info
 
     def _compute(self, context, x, discrete_state) -> Step:
-        step, memory, info = self.advance(x, self.memory(context))
+        u_previous = context.get_discrete_state(self._u_index).get_value()[0]
+        step, memory, info = self.advance(x, self.memory(context), u_previous)
         discrete_state.get_mutable_vector(self._memory_index).SetFromVector(memory.to_vector())
         discrete_state.get_mutable_vector(self._started_index).SetAtIndex(0, 1.0)
         resets = context.get_discrete_state(self._stats_index).get_value()[1] + (1.0 if info["reset"] else 0.0)
@@ -179,6 +209,9 @@ def _validate(config: NmpcConfig, *, scenario, label: str) -> None:
     check_int(config.horizon, f"{label}.horizon", minimum=2, maximum=MAX_HORIZON)
     check_positive(config.h, f"{label}.h")
     check_positive(config.terminal_scale, f"{label}.terminal_scale")
+    check_positive(config.r_scale, f"{label}.r_scale")
+    check_int(config.sqp_iterations, f"{label}.sqp_iterations", minimum=1, maximum=MAX_SQP_ITERATIONS)
+    check_bool(config.delay_compensation, f"{label}.delay_compensation")
     if config.h < scenario.dt:
         raise ScenarioError(
             f"{label}.h ({config.h!r} s) must be at least the control period dt ({scenario.dt!r} s): the first "
@@ -194,10 +227,14 @@ def _describe(config: NmpcConfig, *, design: Design, scenario) -> str:
         else f"no torque limit (bound {UNLIMITED_BOUND:g} N*m, never active)"
     )
     scale = "" if config.terminal_scale == 1.0 else f" x {config.terminal_scale:g}"
+    weight = "" if config.r_scale == 1.0 else f", input weight {config.r_scale:g} R"
+    iterations = "one SQP step" if config.sqp_iterations == 1 else f"{config.sqp_iterations} SQP steps"
+    if config.delay_compensation:
+        iterations = "planned from the state one period ahead (delay compensation), " + iterations
     return (
         f"RTI NMPC: {config.horizon} RK4 intervals (dt, then h = {config.h:g} s; {span:g} s), DARE terminal cost"
-        f"{scale}, {limit}; one SQP step per period, QP by DAQP with a KKT certificate; fallback: reset to a "
-        "clipped-LQR plan."
+        f"{scale}{weight}, {limit}; {iterations} per period, QP by DAQP with a KKT certificate; fallback: reset to "
+        "a clipped-LQR plan."
     )
 
 
