@@ -63,7 +63,7 @@ def test_every_drake_formulation_agrees_with_the_reference(short_report):
 
 
 def test_state_sets_exact_everywhere_and_peers_agree(short_report):
-    # Every state set of the issue has its line; the exact solver never falls back, and where the reference
+    # Every state set has its line; the exact solver never falls back, and where the reference
     # certified its plan the first inputs agree to the project's 1e-6 N*m bound. Each set's peers (DAQP always,
     # a dependency; PIQP and ProxQP when installed, else listed as skipped) agree with the exact (certified) u_0
     # wherever they report success, to 1e-4 N*m: their answers are only as close as their tolerances on this

@@ -21,7 +21,7 @@ polygon of C: it can only add cells). The stable modes do not restrict anything.
 This is a statement about the *linear* model: a bound on what any controller can balance only
 as far as the linearisation describes the acrobot over the band (the NMPC's measured region,
 docs/nmpc.md, lies inside it and fills 93% of it at 3 N*m). It is not the free-final-time
-trajectory-optimisation oracle of the issue, which answers the nonlinear question per state.
+trajectory-optimisation oracle (nmpc/oracle.py), which answers the nonlinear question per state.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The oracle: does *any* input |u| <= limit bring the acrobot from x0 to upright?
 
-"The best any controller can do" of issue 13, as a trajectory optimisation per initial state:
+"The best any controller can do", as a trajectory optimisation per initial state:
 
     find       T in [t_min, t_max] s, inputs u_0..u_{N-1} (each held over an interval h = T / N),
                states x_0..x_N (rad, rad/s, public order)
@@ -927,7 +927,7 @@ def _limits(text: str) -> list[float]:
 def parse_args(argv):
     p = argparse.ArgumentParser(
         prog="python -m acrobot_drake.nmpc.oracle",
-        description="The trajectory-optimisation oracle of issue 13: from which states can *any* controller "
+        description="The trajectory-optimisation oracle: from which states can *any* controller "
         "bring the acrobot to upright under the torque limit?",
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
