@@ -76,8 +76,8 @@ from acrobot_drake.controllers.base import ControllerKind, DiscreteController, S
 from acrobot_drake.controllers.mpc import MpcConfig
 from acrobot_drake.design import Design
 from acrobot_drake.qp import ExactMpcQp, make_mpc_problem
-from acrobot_drake.swingup.law import SpongSwingUp, SwingUpGains
-from acrobot_drake.swingup.search import SHIPPED_GAINS
+from acrobot_drake.swingup.law import ADAPTER_MEMORY_SIZE, SpongSwingUp, SwingUpGains, SwingUpPolicy, TopEnergyAdapter
+from acrobot_drake.swingup.search import SHIPPED_ADAPTER, SHIPPED_CAPTURE_FACTOR, SHIPPED_GAINS
 
 #: Balancing controllers the swing-up hands off to (each with a set proven invariant for it).
 TARGETS: tuple[str, ...] = ("lqr", "mpc")
@@ -96,6 +96,15 @@ class SwingUpConfig:
         energy_sine_limit: a_max, rad/s^2, the clip of k_s E~ sin q1 (``.inf``: none).
         kp: PFL stiffness, 1/s^2 (desired q2ddot per rad of q2).
         kd: PFL damping, 1/s (desired q2ddot per rad/s of q2dot).
+        top_kp: PFL stiffness at the upright, 1/s^2 (kp + (top_kp - kp) ((1 + cos q1) / 2)^top_power).
+        top_power: how close to the upright top_kp applies (dimensionless, > 0).
+        capture_factor: the swing-up law runs the clipped LQR once x^T S x <= capture_factor * rho
+            (dimensionless, >= 1; 1: no capture): it steers a near pass into the hand-off set, not proven,
+            and is not the hand-off (:class:`acrobot_drake.swingup.law.SwingUpPolicy`).
+        adapt_gain: the energy target's adaptation per observed pass near the upright (dimensionless;
+            0: none; :class:`acrobot_drake.swingup.law.TopEnergyAdapter`).
+        adapt_energy_gate: J, adapt_q2_gate: rad: passes count only with |E~| and |q2| below these.
+        adapt_limit: |energy offset| <= this, J.
         target: the balancing controller, ``lqr`` (clipped LQR) or ``mpc`` (the MPC kind's
             defaults), run inside the hand-off set {x^T S x <= rho}.
         exit_factor: back to swing-up once x^T S x > exit_factor * rho (dimensionless, >= 1,
@@ -107,6 +116,13 @@ class SwingUpConfig:
     energy_sine_limit: float = SHIPPED_GAINS.energy_sine_limit
     kp: float = SHIPPED_GAINS.kp
     kd: float = SHIPPED_GAINS.kd
+    top_kp: float = SHIPPED_GAINS.top_kp
+    top_power: float = SHIPPED_GAINS.top_power
+    capture_factor: float = SHIPPED_CAPTURE_FACTOR
+    adapt_gain: float = SHIPPED_ADAPTER["gain"]
+    adapt_energy_gate: float = SHIPPED_ADAPTER["energy_gate"]
+    adapt_q2_gate: float = SHIPPED_ADAPTER["q2_gate"]
+    adapt_limit: float = SHIPPED_ADAPTER["limit"]
     target: str = "lqr"
     exit_factor: float = 4.0
 
@@ -118,7 +134,19 @@ class SwingUpConfig:
             energy_sine_limit=self.energy_sine_limit,
             kp=self.kp,
             kd=self.kd,
+            top_kp=self.top_kp,
+            top_power=self.top_power,
             torque_limit=torque_limit,
+        )
+
+    def adapter(self, model) -> TopEnergyAdapter:
+        """The energy adaptation on the law's model."""
+        return TopEnergyAdapter(
+            model=model,
+            gain=self.adapt_gain,
+            energy_gate=self.adapt_energy_gate,
+            q2_gate=self.adapt_q2_gate,
+            limit=self.adapt_limit,
         )
 
 
@@ -127,27 +155,31 @@ class SwingUpController(DiscreteController):
 
     Ports as every :class:`~acrobot_drake.controllers.base.DiscreteController`, plus the output
     ``mode`` (1): 0 swing-up, 1 balance, of the last update.
-    State besides the held outputs: the mode (1), and for ``mpc`` the working set of the last
+    State besides the held outputs: the mode (1), the energy adapter's memory (4, updated at every sample,
+    :class:`~acrobot_drake.swingup.law.TopEnergyAdapter`), and for ``mpc`` the working set of the last
     solve (N,), signs in {-1, 0, +1}.
     """
 
     logged_outputs = (("mode", ("mode",)),)
 
-    def __init__(self, *, design: Design, dt: float, law: SpongSwingUp, P, rho: float, target: str, exit_factor: float):
+    def __init__(
+        self, *, design: Design, dt: float, policy: SwingUpPolicy, P, rho: float, target: str, exit_factor: float
+    ):
         """
         Args:
             design: the scenario's linear model, DLQR and torque limit (the target's law).
             dt: control period, s.
-            law: the swing-up law (its gains' torque limit is the scenario's).
+            policy: the swing-up mode's law, adaptation and capture (its torque limit is the scenario's).
             P: (4, 4) the hand-off set's form (S). rho: its level.
             target: ``lqr`` or ``mpc``. exit_factor: as :class:`SwingUpConfig`.
         """
         super().__init__(dt=dt)
         if target not in TARGETS:
             raise ValueError(f"target must be one of {', '.join(TARGETS)}, got {target!r}")
-        self._design, self._law, self._target = design, law, target
+        self._design, self._policy, self._target = design, policy, target
         self._P, self._rho, self._exit = np.asarray(P, dtype=float), float(rho), float(exit_factor)
         self._mode_index = self.DeclareDiscreteState(1)
+        self._adapter_index = self.DeclareDiscreteState(ADAPTER_MEMORY_SIZE)  # zeros: TopEnergyAdapter.initial()
         self.DeclareStateOutputPort("mode", self._mode_index)
         self._problem = None
         if target == "mpc":
@@ -187,10 +219,17 @@ class SwingUpController(DiscreteController):
     def _compute(self, context, x, discrete_state) -> Step:
         mode = self.next_mode(context.get_discrete_state(self._mode_index).GetAtIndex(0), x)
         discrete_state.get_mutable_vector(self._mode_index).SetAtIndex(0, mode)
+        xw = np.array(x, dtype=float)
+        for i in (0, 2):
+            xw[i] -= 2.0 * math.pi * round(xw[i] / (2.0 * math.pi))
+        memory = context.get_discrete_state(self._adapter_index).get_value()
         if mode == SWING_UP:
             if self._problem is not None:
                 discrete_state.get_mutable_vector(self._working_index).SetFromVector(np.zeros(self._problem.horizon))
-            return Step(self._law.torque(x))
+            u, memory, _ = self._policy.step(xw, memory)
+            discrete_state.get_mutable_vector(self._adapter_index).SetFromVector(memory)
+            return Step(u)
+        discrete_state.get_mutable_vector(self._adapter_index).SetFromVector(self._policy.adapter.step(memory, xw))
         if self._problem is None:
             return Step(self._design.saturated_lqr(x))
         signs = context.get_discrete_state(self._working_index).get_value()
@@ -238,10 +277,19 @@ def _build(config: SwingUpConfig, *, design: Design, scenario) -> SwingUpControl
     from acrobot_drake.swingup.energy import model_from_urdf
 
     P, rho = hand_off_set(config, design=design, scenario=scenario)
+    model = model_from_urdf()
+    policy = SwingUpPolicy(
+        law=SpongSwingUp(model=model, gains=config.gains(float(scenario.torque_limit))),
+        adapter=config.adapter(model),
+        K=np.asarray(design.K, dtype=float).reshape(-1),
+        P=P,
+        rho=rho,
+        capture_factor=config.capture_factor,
+    )
     return SwingUpController(
         design=design,
         dt=scenario.dt,
-        law=SpongSwingUp(model=model_from_urdf(), gains=config.gains(float(scenario.torque_limit))),
+        policy=policy,
         P=P,
         rho=rho,
         target=config.target,
@@ -257,9 +305,17 @@ def _invariant_set(config: SwingUpConfig, *, design: Design, scenario):
 
 
 def _validate(config: SwingUpConfig, *, scenario, label: str) -> None:
-    for name in ("energy_gain", "energy_sine_gain", "kp", "kd"):
+    for name in ("energy_gain", "energy_sine_gain", "kp", "kd", "top_kp", "adapt_gain", "adapt_limit"):
         check_positive(getattr(config, name), f"{label}.{name}", allow_zero=True)
     check_positive(config.energy_sine_limit, f"{label}.energy_sine_limit", allow_inf=True)
+    for name in ("top_power", "adapt_energy_gate", "adapt_q2_gate"):
+        check_positive(getattr(config, name), f"{label}.{name}")
+    check_positive(config.capture_factor, f"{label}.capture_factor")
+    if config.capture_factor < 1.0:
+        raise ScenarioError(
+            f"{label}.capture_factor must be >= 1 (1: no capture; the hand-off set lies inside), "
+            f"got {config.capture_factor!r}"
+        )
     if config.target == "nmpc":
         raise ScenarioError(
             f"{label}.target 'nmpc' is refused: no set is proven invariant for the NMPC at a torque limit "
@@ -279,7 +335,9 @@ def _describe(config: SwingUpConfig, *, design: Design, scenario) -> str:
     target = "clipped LQR" if config.target == "lqr" else f"MPC (horizon {mpc.horizon}, {mpc.formulation})"
     return (
         f"energy shaping + collocated PFL (k_e {config.energy_gain:g}, k_s {config.energy_sine_gain:g}, "
-        f"a_max {config.energy_sine_limit:g}, kp {config.kp:g}, kd {config.kd:g}) until x'Sx <= {rho:.4g} "
+        f"a_max {config.energy_sine_limit:g}, kp {config.kp:g} -> {config.top_kp:g} at the top, kd {config.kd:g}; "
+        f"energy target adapted per pass, gain {config.adapt_gain:g}; clipped-LQR capture below "
+        f"{config.capture_factor:g} x the level, not proven) until x'Sx <= {rho:.4g} "
         f"(the clipped LQR's SOS certificate, proven invariant for the target), then {target}; back to swing-up "
         f"beyond {config.exit_factor:g} x that level (not certified). Logs mode (0 swing-up, 1 balance)."
     )

@@ -34,7 +34,7 @@ import time
 import numpy as np
 
 from acrobot_drake.swingup.energy import AcrobotModel
-from acrobot_drake.swingup.law import SpongSwingUp, SwingUpGains
+from acrobot_drake.swingup.law import SpongSwingUp, SwingUpGains, SwingUpPolicy, TopEnergyAdapter
 
 #: Balanced: |q1|, |q2| (wrapped) <= this, rad, over the last BALANCE_WINDOW_S of the run (as acrobot_drake.metrics).
 BALANCE_BAND_RAD = 0.1
@@ -116,8 +116,11 @@ def simulate_swingup(
     substeps: int = 4,
     record: bool = False,
     stop_when_settled: bool = True,
+    capture_factor: float | None = None,
+    adapter: TopEnergyAdapter | None = None,
+    plant_model: AcrobotModel | None = None,
 ) -> SwingUpRun:
-    """Swing-up law until the certified set, then clipped LQR; plain RK4, u held on [t_k, t_k + dt).
+    """Swing-up policy until the certified set, then clipped LQR; plain RK4, u held on [t_k, t_k + dt).
 
     Args:
         law: the swing-up law (its torque limit is applied to its output).
@@ -125,12 +128,25 @@ def simulate_swingup(
         x0: (4,) public initial state. duration: s. dt: control period, s. substeps: RK4 steps per period.
         stop_when_settled: end early once in balance mode with x^T P x <= 1e-6 * rho (then it stays
             balanced: the set is invariant and the state has converged); the outcome is unchanged.
+        capture_factor, adapter: the swing-up mode's capture and energy adaptation
+            (:class:`~acrobot_drake.swingup.law.SwingUpPolicy`; default the shipped ones).
+        plant_model: the simulated acrobot (default the law's model; another one is a model error).
     """
     num_steps = int(round(duration / dt))
     window = int(round(BALANCE_WINDOW_S / dt))
     x = tuple(float(v) for v in x0)
     K = np.asarray(handoff.K, dtype=float).ravel()
     limit = handoff.torque_limit
+    policy = SwingUpPolicy(
+        law=law,
+        adapter=adapter if adapter is not None else TopEnergyAdapter(model=law.model, **SHIPPED_ADAPTER),
+        K=K,
+        P=np.asarray(handoff.P, dtype=float),
+        rho=handoff.rho,
+        capture_factor=SHIPPED_CAPTURE_FACTOR if capture_factor is None else capture_factor,
+    )
+    plant = law.model if plant_model is None else plant_model
+    memory = policy.adapter.initial()
     mode = 0
     entry, peak, handoffs = None, 0.0, 0
     ts, xs, us, ms = [], [], [], []
@@ -145,9 +161,10 @@ def simulate_swingup(
         elif mode == 1 and level > handoff.exit_factor * handoff.rho:
             mode = 0
         if mode == 1:
+            memory = policy.adapter.step(memory, xw)
             u = float(np.clip(-K @ xw, -limit, limit))
         else:
-            u = law.torque(xw)
+            u, memory, _ = policy.step(xw, memory)
         peak = max(peak, abs(u))
         if record:
             ts.append(k * dt)
@@ -157,7 +174,7 @@ def simulate_swingup(
         recent_ok.append(mode == 1 and abs(xw[0]) <= BALANCE_BAND_RAD and abs(xw[2]) <= BALANCE_BAND_RAD)
         if stop_when_settled and not record and mode == 1 and level <= 1e-6 * handoff.rho:
             return SwingUpRun(entry_time=entry, peak_abs_u=peak, balanced=True, handoffs=handoffs)
-        x = _rk4_held(law.model, x, u, dt, substeps)
+        x = _rk4_held(plant, x, u, dt, substeps)
         if not all(math.isfinite(v) and abs(v) < 1e6 for v in x):
             break
     xw = wrap_state(np.array(x))
@@ -186,8 +203,19 @@ def perturbed_starts(count: int, *, seed: int = STARTS_SEED, std: float = PERTUR
 #: within 30 s in the plain simulation, entry median 18.7 s. The search's ranking on 20 starts is noisy: the
 #: swing is chaotic, so rounding a gain to 3 digits moved a set from 19/20 to 17/20.
 SHIPPED_GAINS = SwingUpGains(
-    energy_gain=1.14, energy_sine_gain=15.0, energy_sine_limit=math.inf, kp=3.77, kd=8.64, torque_limit=5.0
+    energy_gain=1.14,
+    energy_sine_gain=15.0,
+    energy_sine_limit=math.inf,
+    kp=3.77,
+    kd=8.64,
+    top_kp=50.0,
+    top_power=16.0,
+    torque_limit=5.0,
 )
+#: The shipped capture: the clipped LQR below 30 x the certified level (not proven; it steers into the set).
+SHIPPED_CAPTURE_FACTOR = 30.0
+#: The shipped energy adaptation (TopEnergyAdapter's fields but the model).
+SHIPPED_ADAPTER = {"gain": 0.5, "energy_gate": 1.5, "q2_gate": 0.1, "limit": 5.0}
 
 
 def evaluate(law: SpongSwingUp, handoff: HandOff, starts: np.ndarray, *, duration: float = 30.0) -> list[SwingUpRun]:
