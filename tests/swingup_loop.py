@@ -30,7 +30,7 @@ from acrobot_drake.controllers.swingup import SwingUpConfig
 from acrobot_drake.loop import simulate
 from acrobot_drake.results.metrics import balanced
 from acrobot_drake.roa import certify
-from acrobot_drake.scenario import load_scenario
+from acrobot_drake.scenario import load_scenario, merge_yaml
 from acrobot_drake.swingup import SwingUpGains
 from acrobot_drake.swingup.search import SHIPPED_GAINS, STARTS_SEED, HandOff, perturbed_starts
 
@@ -40,18 +40,34 @@ def modes_of(trajectory, handoff: HandOff | None = None) -> np.ndarray:
     return np.asarray(trajectory.signals["mode"]).astype(int)
 
 
-def swing_up_scenario(x0, *, duration: float = 30.0, torque_limit: float = 5.0, gains: SwingUpGains = SHIPPED_GAINS):
-    """The shipped swing-up scenario from x0, one instance ``swingup_lqr`` with these gains."""
+def swing_up_scenario(
+    x0,
+    *,
+    duration: float = 30.0,
+    torque_limit: float = 5.0,
+    gains: SwingUpGains = SHIPPED_GAINS,
+    scenario_text: str | None = None,
+    **config_fields,
+):
+    """The shipped swing-up scenario from x0, one instance ``swingup_lqr`` with these gains (top_kp None: kp),
+    other SwingUpConfig fields from ``config_fields`` (e.g. capture_factor, adapt_gain), and the scenario
+    changed by ``scenario_text`` (YAML, e.g. a model error)."""
     config = SwingUpConfig(
         energy_gain=gains.energy_gain,
         energy_sine_gain=gains.energy_sine_gain,
         energy_sine_limit=gains.energy_sine_limit,
         kp=gains.kp,
         kd=gains.kd,
+        top_kp=gains.kp if gains.top_kp is None else gains.top_kp,
+        top_power=gains.top_power,
         target="lqr",
+        **config_fields,
     )
+    scenario = load_scenario("swing-up")
+    if scenario_text:
+        scenario = merge_yaml(scenario, scenario_text)
     return dataclasses.replace(
-        load_scenario("swing-up"),
+        scenario,
         x0=[float(v) for v in x0],
         duration=duration,
         torque_limit=torque_limit,
@@ -60,9 +76,16 @@ def swing_up_scenario(x0, *, duration: float = 30.0, torque_limit: float = 5.0, 
     )
 
 
-def run(x0, *, gains=SHIPPED_GAINS, duration: float = 30.0):
+def run(x0, *, gains=SHIPPED_GAINS, duration: float = 30.0, scenario_text: str | None = None, **config_fields):
     """One run in the project's loop. Returns (scenario, handoff, the swingup controller, trajectory)."""
-    scenario = swing_up_scenario(x0, duration=duration, torque_limit=gains.torque_limit, gains=gains)
+    scenario = swing_up_scenario(
+        x0,
+        duration=duration,
+        torque_limit=gains.torque_limit,
+        gains=gains,
+        scenario_text=scenario_text,
+        **config_fields,
+    )
     scenario, design, controllers = prepare(scenario)
     controller = controllers["swingup_lqr"]
     certificate = certify(scenario)
