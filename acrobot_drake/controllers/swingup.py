@@ -6,9 +6,12 @@ At every sample t_k, with x_k the (wrapped) public state it receives and mode_k 
 
     mode 0 and x_k^T S x_k <= rho                 -> mode 1 (the hand-off)
     mode 1 and x_k^T S x_k >  exit_factor * rho   -> mode 0 (the exit rule)
-    mode 0: u = the swing-up law (:class:`acrobot_drake.swingup.SpongSwingUp`, energy shaping
-            with collocated PFL on the URDF's parameters, the config's gains, clipped to the
-            scenario's torque limit)
+    mode 0: u = the swing-up policy (:class:`acrobot_drake.swingup.law.SwingUpPolicy`): the swing-up
+            law (:class:`acrobot_drake.swingup.SpongSwingUp`, energy shaping with collocated PFL on
+            the URDF's parameters, the config's gains, clipped to the scenario's torque limit) with
+            its energy target adapted from observed passes near the upright, or, while
+            x_k^T S x_k <= capture_factor * rho, the clipped LQR (the capture: uncertified, it only
+            steers toward the hand-off set and is not the hand-off)
     mode 1: u = the target's law (``lqr``: clip(-K x); ``mpc``: the MPC QP's first input)
 
 The mode is discrete state, held and logged as the signal ``mode`` (CSV column ``mode``):

@@ -8,10 +8,16 @@ starts). The simulation is a plain-float fixed-step RK4 of the closed-form model
 (:mod:`acrobot_drake.swingup.energy`), the torque held for each control period dt,
 so it is fast enough for a search; the project's Drake closed loop confirms the
 result (``python -m acrobot_drake.swingup.montecarlo``, tests/test_swingup_law.py).
+The random search draws main's five gains (k_e, k_s, a_max, k_p, k_d); the top
+stiffness, the capture and the energy adaptation stay at their shipped values
+(chosen by the measurements in docs/swingup.md). ``plant_model`` of
+:func:`simulate_swingup` simulates a plant other than the law's model (model error).
 
 Hand-off: at each sample t_k the (wrapped) state is tested against the
 certified set {x^T P x <= rho} (:mod:`acrobot_drake.roa`); inside it the clipped
-LQR u = clip(-K x) takes over. It hands back to the swing-up law only if the
+LQR u = clip(-K x) takes over; before, the swing-up policy runs
+(:class:`~acrobot_drake.swingup.law.SwingUpPolicy`: the law, its adapted energy target
+and the capture, as the ``swingup`` controller kind). It hands back to the swing-up law only if the
 state leaves the larger set {x^T P x <= exit_factor * rho} (hysteresis, so a
 sampled-data step just across the boundary does not chatter).
 
