@@ -345,8 +345,9 @@ def test_shipped_example_specs_validate():
         spec = load_spec(path)
         validate_spec(spec)
         runs[path.stem] = count_runs(work_items(spec))
-    # 14 rays x 6 bisection steps x 5 limits x 2 controllers; 5 levels x 9 states x 2; 400 x 2 limits x 2.
-    assert runs == {"rays-vs-limit": 840, "noise": 90, "samples-4d": 1600}
+    # 14 rays x 6 bisection steps x 5 limits x 2 controllers; 5 levels x 9 states x 2; 400 x 2 limits x 2;
+    # 15 starts x 16 gain sets x 3 limits.
+    assert runs == {"rays-vs-limit": 840, "noise": 90, "samples-4d": 1600, "swingup-gains": 720}
 
 
 def test_summary_areas_ratios_and_ray_radii_from_a_known_table():

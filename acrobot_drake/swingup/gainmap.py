@@ -13,27 +13,34 @@ outlined.
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
 
+from acrobot_drake.sweep.adapter import STOP_TEXT
 from acrobot_drake.sweep.summary import wilson
 
 
 def gain_table(out_dir: str | Path) -> list[dict]:
     """One dict per (instance, torque limit): ``controller``, ``energy_gain``, ``kp``, ``torque_limit`` (N*m),
-    ``balanced`` (k), ``n``, ``low``, ``high`` (the 95% Wilson interval of k / n)."""
+    ``balanced`` (k), ``n``, ``low``, ``high`` (the 95% Wilson interval of k / n), ``median_entry_s``: the median
+    stop time of the runs stopped inside the proven set (the hand-off set: the swing-up time), nan if none."""
     from acrobot_drake.scenario import load_scenario
     from acrobot_drake.sweep.spec import load_spec
 
     out_dir = Path(out_dir)
     spec = load_spec(out_dir / "sweep.yaml")
     configs = load_scenario(spec.base).controller_configs
-    table = pq.read_table(out_dir / "runs.parquet", columns=["controller", "torque_limit", "balanced"])
+    table = pq.read_table(
+        out_dir / "runs.parquet", columns=["controller", "torque_limit", "balanced", "stop_time_s", "stop_reason"]
+    )
     controller = np.asarray(table.column("controller").to_pylist())
     limit = np.asarray(table.column("torque_limit").to_pylist(), dtype=float)
     ok = np.asarray(table.column("balanced").to_pylist(), dtype=bool)
+    stop = np.asarray(table.column("stop_time_s").to_pylist(), dtype=float)
+    inside = np.asarray(table.column("stop_reason").to_pylist()) == STOP_TEXT["balanced"]
     rows = []
     for name in spec.controllers:
         for lim in spec.torque_limits:
@@ -51,13 +58,14 @@ def gain_table(out_dir: str | Path) -> list[dict]:
                     "n": n,
                     "low": low,
                     "high": high,
+                    "median_entry_s": float(np.median(stop[sel & inside])) if (sel & inside).any() else math.nan,
                 }
             )
     return rows
 
 
 def markdown(rows: list[dict]) -> str:
-    """The table: one row per gain set, one column per torque limit, 'k/n [low, high]'."""
+    """The table: one row per gain set, one column per torque limit, 'k/n [low, high], median swing-up time'."""
     limits = sorted({r["torque_limit"] for r in rows})
     gains = sorted({(r["energy_gain"], r["kp"]) for r in rows})
     lines = [
@@ -68,7 +76,7 @@ def markdown(rows: list[dict]) -> str:
         cells = []
         for lim in limits:
             (r,) = [r for r in rows if (r["energy_gain"], r["kp"], r["torque_limit"]) == (ke, kp, lim)]
-            cells.append(f"{r['balanced']}/{r['n']} [{r['low']:.2f}, {r['high']:.2f}]")
+            cells.append(f"{r['balanced']}/{r['n']} [{r['low']:.2f}, {r['high']:.2f}], {r['median_entry_s']:.1f} s")
         lines.append(f"| {ke:g} | {kp:g} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 

@@ -1,4 +1,4 @@
-# The base scenario of the swing-up gain map (acrobot_drake/sweep/examples/swingup-gains.yaml): the shipped
+# The base scenario of the swing-up gain map (acrobot_drake/sweep/examples/swingup-gains.yaml, which names this file): the shipped
 # swing-up scenario with one swingup instance (target lqr) per gain set, energy gain k_e x PFL stiffness k_p
 # (hanging; the stiffness at the top, top_kp, and every other gain are the shipped ones). Instance names:
 # ke<k_e>_kp<k_p>, "p" for the decimal point. The shipped gains are ke1p14_kp3p77. Units: rad, rad/s, s, N*m.
