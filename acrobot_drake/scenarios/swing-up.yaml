@@ -1,5 +1,7 @@
 # Swing-up from hanging with a 5 N*m motor: the swingup controller pumps energy
-# (energy shaping + collocated PFL, the shipped gains) and hands off to a
+# (energy shaping + collocated PFL, the shipped gains, an energy target adapted
+# from its passes near the top and an uncertified clipped-LQR capture that only
+# steers toward the hand-off set) and hands off to a
 # balancing controller only inside the clipped LQR's SOS-certified set, which is
 # proven invariant for both targets (docs/swingup.md). x0 is hanging down
 # (q1 = pi) with a small perturbation. Units: rad, rad/s, s, N*m.
