@@ -346,8 +346,8 @@ def test_shipped_example_specs_validate():
         validate_spec(spec)
         runs[path.stem] = count_runs(work_items(spec))
     # 14 rays x 6 bisection steps x 5 limits x 2 controllers; 5 levels x 9 states x 2; 400 x 2 limits x 2;
-    # 14 rays x 10 bisection steps x 2 limits x 2 controllers.
-    assert runs == {"rays-vs-limit": 840, "noise": 90, "samples-4d": 1600, "rays-oracle": 560}
+    # 14 rays x 10 bisection steps x 2 limits x 2 controllers; 15 starts x 16 gain sets x 3 limits.
+    assert runs == {"rays-vs-limit": 840, "noise": 90, "samples-4d": 1600, "rays-oracle": 560, "swingup-gains": 720}
 
 
 def test_summary_areas_ratios_and_ray_radii_from_a_known_table():
