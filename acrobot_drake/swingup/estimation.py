@@ -1,6 +1,6 @@
 """The estimation error along a seeded swing-up: the EKF against the upright steady-state filter.
 
-    PYTHONPATH=$PWD python analysis/ekf_swing.py [--seed 1] [--controller swingup_lqr]
+    python -m acrobot_drake.swingup.estimation [--seed 1] [--controller swingup_lqr]
 
 Runs the ``swing-up-encoders`` scenario's controller (encoders + EKF) once, and prints the RMS and
 max of x - x̂ per coordinate (angles wrapped) during the swing-up (mode 0) and after the hand-off
@@ -23,6 +23,7 @@ import time
 
 import numpy as np
 
+from acrobot_drake.checks import ScenarioError
 from acrobot_drake.comparison import prepare
 from acrobot_drake.linearization import upright_linear_model
 from acrobot_drake.loop import build, run
@@ -94,16 +95,27 @@ def table(label: str, e: np.ndarray, mode: np.ndarray | None) -> None:
         print(f"  {label:38s} {part:15s} {sub.shape[0]:5d} rows  RMS/max: {cells}")
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(
+        prog="python -m acrobot_drake.swingup.estimation", description=__doc__.split("\n\n")[0]
+    )
     parser.add_argument("--seed", type=int, default=None, help="the encoder noise seed (default: the scenario's)")
-    parser.add_argument("--controller", default="swingup_lqr")
-    args = parser.parse_args()
+    parser.add_argument(
+        "--controller",
+        default="swingup_lqr",
+        help=f"a swingup instance of the {SCENARIO} scenario (default swingup_lqr)",
+    )
+    args = parser.parse_args(argv)
     wall, cpu = time.perf_counter(), time.process_time()
     base = load_scenario(SCENARIO)
     if args.seed is not None:
         base = dataclasses.replace(base, seed=args.seed)
-    scenario, ekf_run = run_one(base, args.controller)
+    try:
+        scenario, ekf_run = run_one(base, args.controller)
+    except ScenarioError as error:
+        parser.exit(2, f"{parser.prog}: error: {error}\n")
+    if "mode" not in ekf_run.signals:
+        parser.exit(2, f"{parser.prog}: error: --controller {args.controller!r} logs no mode: not a swingup instance\n")
     mode = ekf_run.signals["mode"].astype(int).ravel()
     handed = np.flatnonzero(mode == 1)
     print(
@@ -125,7 +137,6 @@ def main() -> None:
     steady = dataclasses.replace(
         scenario, estimator=dataclasses.replace(scenario.estimator, kind="steady_state", initial_std=[0.05] * 4)
     )
-    steady = dataclasses.replace(steady, estimator=dataclasses.replace(steady.estimator, initial_std=[0.05] * 4))
     _, ss_run = run_one(steady, args.controller)
     ss_mode = ss_run.signals["mode"].astype(int).ravel()
     print(f"  steady-state filter in the loop: hand-off: {bool((ss_mode == 1).any())}")
