@@ -11,7 +11,8 @@ It prints, per instance, the share of starts balanced at the end of the run
 last second and at the end; within the scenario's duration, 30 s for swing-up),
 the distribution of the swing-up times (``first_mode_change_s``: the first entry
 into the hand-off set, from the logged mode) over the balanced starts, how many
-never handed off, and the peak |u|. ``--verbose`` prints one line per start.
+never handed off, and the peak |u|. ``--verbose`` prints one line per start; progress goes to stderr
+about every 10 s.
 
 The scenario options are the shared ones (``--scenario``, ``--scenario-text``,
 ``--torque-limit``, ...), so the robustness axes run the same way, e.g.
@@ -55,8 +56,11 @@ class StartOutcome:
     stop_reason: str | None
 
 
-def run_starts(scenario, name: str, starts: np.ndarray) -> list[StartOutcome]:
-    """Runs one built diagram of instance ``name`` of a validated scenario from each start (K, 4)."""
+def run_starts(scenario, name: str, starts: np.ndarray, progress=None) -> list[StartOutcome]:
+    """Runs one built diagram of instance ``name`` of a validated scenario from each start (K, 4).
+
+    ``progress``, if given, is called as ``progress(done, total, balanced_so_far)`` after each start.
+    """
     from acrobot_drake.comparison import prepare
     from acrobot_drake.loop import build, run
     from acrobot_drake.results.metrics import balanced, mode_metrics
@@ -79,7 +83,22 @@ def run_starts(scenario, name: str, starts: np.ndarray) -> list[StartOutcome]:
                 stop_reason=trajectory.stop_reason,
             )
         )
+        if progress is not None:
+            progress(i + 1, len(starts), sum(o.balanced for o in outcomes))
     return outcomes
+
+
+def _stderr_progress(name: str):
+    """A progress callback writing one line to stderr about every 10 s of wall time, and at the end."""
+    last = [time.perf_counter()]
+
+    def report(done: int, total: int, balanced_so_far: int) -> None:
+        now = time.perf_counter()
+        if done == total or now - last[0] >= 10.0:
+            last[0] = now
+            print(f"{name}: {done}/{total} starts run, {balanced_so_far} balanced", file=sys.stderr, flush=True)
+
+    return report
 
 
 def summary(outcomes: list[StartOutcome]) -> str:
@@ -142,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     for name in scenario.controllers:
         wall, cpu = time.perf_counter(), time.process_time()
-        outcomes = run_starts(scenario, name, starts)
+        outcomes = run_starts(scenario, name, starts, progress=_stderr_progress(name))
         print(f"{name}:")
         if args.verbose:
             for i, o in enumerate(outcomes):
