@@ -875,6 +875,50 @@ def _switch_search(
     return False, probes, best <= N, primal, stat, dual, step
 
 
+@njit(cache=True)
+def _cost(A, B, Q, S, r, x0, U):  # pragma: no cover - compiled
+    """The program's objective sum_{k=1}^{N-1} x_k^T Q x_k + x_N^T S x_N + r sum u_k^2 of the plan U, by a rollout,
+    its terms summed with Neumaier's compensated summation (the terms reach ~1e17 at N = 800 beside ones ~1)."""
+    N = U.shape[0]
+    n = _NX
+    x = x0.copy()
+    xn = np.empty(n)
+    total = 0.0
+    comp = 0.0
+    for k in range(N + 1):
+        if k >= 1:
+            W = Q if k < N else S
+            term = 0.0
+            for i in range(n):
+                t = 0.0
+                for j in range(n):
+                    t += W[i, j] * x[j]
+                term += x[i] * t
+            t = total + term
+            if abs(total) >= abs(term):
+                comp += (total - t) + term
+            else:
+                comp += (term - t) + total
+            total = t
+        if k == N:
+            break
+        term = r * U[k] * U[k]
+        t = total + term
+        if abs(total) >= abs(term):
+            comp += (total - t) + term
+        else:
+            comp += (term - t) + total
+        total = t
+        for i in range(n):
+            t = B[i] * U[k]
+            for j in range(n):
+                t += A[i, j] * x[j]
+            xn[i] = t
+        for i in range(n):
+            x[i] = xn[i]
+    return total + comp
+
+
 _COMPILED = []
 
 
@@ -889,6 +933,7 @@ def _compile() -> None:
     U, G, bb, hh, grad, scale = np.empty(2), np.empty((2, _NX)), np.empty(2), np.empty(2), np.empty(2), np.empty(2)
     tables, F = _run_tables(A, B, K, 1.0, 2), np.zeros((2, _NX))
     _lqr_rollout(A, B, K, x0, U)
+    _cost(A, B, A, A, 1.0, x0, U)
     _riccati_runs(A, B, K, A, 1.0, x0, working, 1.0, tables, F, U, G, bb, hh)
     _kkt(A, B, K, 1.0, x0, U, working, 1.0, grad, scale)
     _kkt_head(A, B, K, 1.0, x0, U, working, 1.0, grad, scale, 0)
@@ -977,6 +1022,7 @@ class ExactMpcQp:
         self.K = np.ascontiguousarray(np.asarray(K, dtype=float).reshape(-1))
         self.Q = np.asarray(Q, dtype=float)
         self.S = np.asarray(S, dtype=float)
+        self._Qc, self._Sc = np.ascontiguousarray(self.Q), np.ascontiguousarray(self.S)
         self.r = float(np.asarray(R, dtype=float).reshape(-1)[0])
         n = self.A.shape[0]
         if n != _NX or self.A.shape != (n, n) or self.B.shape != (n,) or self.K.shape != (n,):
@@ -1029,6 +1075,12 @@ class ExactMpcQp:
         return cls(**data, **kwargs)
 
     # -- the solve ---------------------------------------------------------------------------------------------
+
+    def cost(self, x0: np.ndarray, U: np.ndarray) -> float:
+        """The program's objective of the plan U (N,) from x0 (4,), by a rollout with compensated summation."""
+        return float(
+            _cost(self.A, self.B, self._Qc, self._Sc, self.r, np.ascontiguousarray(x0, float), np.ascontiguousarray(U))
+        )
 
     def lqr_plan(self, x0: np.ndarray) -> np.ndarray:
         """The unconstrained optimum -K Ac^k x0 (N,), N*m."""
@@ -1113,6 +1165,32 @@ class ExactMpcQp:
             res = self.kkt(x0, U_lqr, zeros)
             if self.certified(res):
                 return U_lqr, zeros, ExactMpcInfo(0, *res, False, "lqr", "certified")
+        found_any = [False]
+        chosen = None
+        for U, working, info in self._stages(x0, warm, f, found_any):
+            if info.fallback:
+                if chosen is None:
+                    return U, working, info
+                break
+            if info.dual == 0.0 and chosen is None:
+                return U, working, info  # a certificate with no wrong-signed multiplier at all: decisive
+            cost = self.cost(x0, U)
+            iterations = info.iterations
+            if chosen is None or cost < chosen[3]:
+                chosen = (U, working, info, cost)
+            found_any[0] = True
+            if info.dual == 0.0:
+                break
+        U, working, info, _ = chosen
+        return U, working, dataclasses.replace(info, iterations=iterations, status="certified, lowest cost of several")
+
+    def _stages(self, x0, warm, f, found_any):
+        """Stages 2-7 of the module docstring as a generator of (U, working, info): every certified plan in turn,
+        then (only if none was) the expensive stages, and a fallback info last if none certified. After a
+        certified plan the cheap stages (saturated, primal-dual, one-per-run, switch search) go on, so that
+        :meth:`solve` can compare it with theirs (see "Marginal certificates" in the module docstring)."""
+        N = self.horizon
+        zeros = np.zeros(N, dtype=np.int8)
         start = np.zeros(N, dtype=np.int8)
         if warm is not None and np.any(warm[1:] != 0):
             start[: N - 1] = warm[1:].astype(np.int8)
@@ -1180,21 +1258,22 @@ class ExactMpcQp:
             )
             iterations += 1 if sign == (1 if f[0] > 0 else -1) else 2
             if sign != 0:
-                return U_sat, W_sat, ExactMpcInfo(iterations, *res, False, "saturated", "certified")
+                yield U_sat.copy(), W_sat.copy(), ExactMpcInfo(iterations, *res, False, "saturated", "certified")
         # Stage 2: primal-dual iterations.
         working = start.copy()
         status, its, res = run(working, self.max_pdas_iterations, False)
         iterations += its
         if status == _CERTIFIED:
-            return U, working, ExactMpcInfo(iterations, *res, False, "pdas", "certified")
-        why.append(f"pdas: {_STATUS_TEXT[status]}")
+            yield U.copy(), working.copy(), ExactMpcInfo(iterations, *res, False, "pdas", "certified")
+        else:
+            why.append(f"pdas: {_STATUS_TEXT[status]}")
         # Stage 5a: a few one-per-run iterations (they finish most plans that are no single switch).
         working = start.copy()
         short = min(self.max_short_run_iterations, self.max_run_iterations)
         status, its, res = run(working, short, True)
         iterations += its
         if status == _CERTIFIED:
-            return U, working, ExactMpcInfo(iterations, *res, False, "one-per-run", "certified")
+            yield U.copy(), working.copy(), ExactMpcInfo(iterations, *res, False, "one-per-run", "certified")
         # Stage 4: one switch.
         first = 1 if f[0] > 0 else -1
         families = [(first, 0), (first, -first), (-first, first)]
@@ -1206,7 +1285,8 @@ class ExactMpcQp:
             iterations += its
             if found is not None:
                 U_found, working_found, res = found
-                return U_found, working_found, ExactMpcInfo(iterations, *res, False, "switch", "certified")
+                yield U_found, working_found, ExactMpcInfo(iterations, *res, False, "switch", "certified")
+                continue
             if closest is not None:
                 nearest.append(closest)
         why.append("switch: none certified")
@@ -1216,13 +1296,16 @@ class ExactMpcQp:
             status_near, its, res = run(working_near, self.max_pdas_iterations, False)
             iterations += its
             if status_near == _CERTIFIED:
-                return U, working_near, ExactMpcInfo(iterations, *res, False, "switch+pdas", "certified")
+                yield U.copy(), working_near.copy(), ExactMpcInfo(iterations, *res, False, "switch+pdas", "certified")
+        if found_any[0]:
+            return  # the expensive stages below only when nothing has been certified
         # Stage 5b: the rest of the one-per-run iterations, from where 5a stopped.
         if status != _CYCLE:
             status, its, res = run(working, self.max_run_iterations - short, True)
             iterations += its
             if status == _CERTIFIED:
-                return U, working, ExactMpcInfo(iterations, *res, False, "one-per-run", "certified")
+                yield U.copy(), working.copy(), ExactMpcInfo(iterations, *res, False, "one-per-run", "certified")
+                return
         why.append(f"one-per-run: {_STATUS_TEXT[status]}")
         primal, stat, dual = res[:3]
         working = self._daqp_working_set(x0, f)
@@ -1231,14 +1314,15 @@ class ExactMpcQp:
             U = self.plan_for(x0, working)
             res = self.kkt(x0, U, working)
             if self.certified(res):
-                return U, working, ExactMpcInfo(iterations, *res, False, "daqp", "certified")
+                yield U, working, ExactMpcInfo(iterations, *res, False, "daqp", "certified")
+                return
             primal, stat, dual, step = res
             why.append(
                 f"daqp: not certified (primal {primal:.2g}, stationarity {stat:.2g}, dual {dual:.2g}, step {step:.2g})"
             )
         else:
             why.append("daqp: failed")
-        return None, zeros, ExactMpcInfo(iterations, primal, stat, dual, np.inf, True, "none", "; ".join(why))
+        yield None, zeros, ExactMpcInfo(iterations, primal, stat, dual, np.inf, True, "none", "; ".join(why))
 
     def _switch_search(self, x0: np.ndarray, first: int, tail: int):
         """Search over one switch: W_b holds steps < b at ``first`` * limit, frees step b, and holds the rest at
