@@ -64,15 +64,30 @@ constraint per iteration, 200-400 iterations on long saturated plans, 5-14 ms pe
 recursion inside the stages above is both the exact polish and 10-100x faster. The loops are compiled with numba
 (a well-kept JIT compiler for numpy code): in plain Python one 4x4 recursion over N = 200 costs ~1 ms.
 
+**Marginal certificates (measured with the 100-digit referee, :mod:`acrobot_drake.qp.referee`).** Where a free step
+sits before a long held run, the plan's multipliers are differences of huge terms (the cost's curvature in u_10 is
+1.0e42 at N = 800, 3 N*m; the double plan's u_10 is 1.0e-14 N*m, 45 ulp, from the exact restricted optimum), so
+the double certificate cannot always decide them. The QP itself is decided by its data: perturbing x0 by 1e-14
+relative moves the referee's multipliers by at most 368 against magnitudes 1e8-1e13. On main's solver, warm/cold
+cross-checks at N = 800, 3 N*m (``analysis/exact_referee.py``: sequences of unrelated states) found 4 states where
+the one-per-run iterations returned, certified, a plan with a spurious 15-step run at the opposite bound near step
+250: the referee finds its multiplier at that run's first step wrong-signed (-1.1e13 to -3.9e13) and its cost
+2.3-5.8% above the optimum's. Each passed with a wrong-signed multiplier just under the tolerance (relative
+5.7e-13 to 1e-12 against 1e-12); of 648 other answers at N = 200-800, 645 had no wrong-signed multiplier at all
+and 3 had 4e-13-6e-13 (the one the referee checked, N = 400, was right). So a certificate with any wrong-signed
+multiplier is *provisional*: :meth:`ExactMpcQp.solve` goes on through the cheap stages (saturated, primal-dual,
+one-per-run, switch search; not the long one-per-run tail nor DAQP) and returns the certified plan of lowest cost
+(the program's objective by a rollout with compensated summation, :meth:`ExactMpcQp.cost`), stopping at the first
+certificate with no wrong-signed multiplier. The cost decides where the certificate cannot: at the state above
+the double cost of the right plan is 0.05% off the exact optimum's, the wrong plan 2.9% above it.
+
 **Known limits (measured).** On the benchmark's grid (N in 25, 100, 400, 800; 1, 3 and 10 N*m; cold boxes,
-fallen and spinning states, ``python -m acrobot_drake.bench.exact --grid-only``) no state fell back and every
-solve took at most ~1.2 ms CPU (main: 4 fallbacks of 1440 and up to 1 s). At N = 800 the certificate cannot
-always tell two plans apart in double precision: on 1 of 110 states of a warm/cold cross-check at N = 400-800
-(3 N*m, a box x10 state) the cold answer's switch sits one step off the warm one's and its cost is 0.26% higher,
-both certified, their u_0 1.8 N*m apart; on another (N = 800, 1 N*m) the plans differ at step 250 with u_0 equal.
-Where the reference's own polish succeeded on stiff plans (a free step before a long held run), it and this solver
-have the same W, and the reference's plan has the larger KKT residual (1e-9 relative against 1e-16); they then
-differ by up to ~3e-6 N*m over the plan (1.3e-7 N*m in u_0 on the 2.5 N*m closed loop).
+fallen and spinning states, ``python -m acrobot_drake.bench.exact --grid-only --grid-count 40``) no state fell back
+and every solve took at most ~1.1 ms CPU. After the rule above, 178 answers at N = 400 and 800 (warm along
+sequences of unrelated states and cold; box, fallen and spinning states) were all certified by the referee, with
+u_0 equal to the referee's to 1e-9 N*m, and warm and cold gave the same working set at every state. Where the
+reference's own polish succeeded on stiff plans it has the same W as this solver but the larger error: on the
+2.5 N*m closed loop (t = 4.8 s) it is 2.5e-6 N*m from the referee's u_0, this solver 1e-13.
 
 The instance holds only constants; the working set is the caller's to keep (e.g. in a Drake Context).
 """
