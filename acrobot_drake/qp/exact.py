@@ -390,47 +390,35 @@ def _riccati_runs(A, B, K, Ac, w, x0, working, limit, tables, F, U, G, bb, hh): 
             p[i] = pn[i]
             for j in range(n):
                 P[i, j] = Pn[i, j]
-    x = x0.copy()
-    xn = np.empty(n)
-    k = 0
-    while k < N:
+    # Forward, on scalars (registers), each sum in the order of the plain loops (t = first term; t += ...).
+    a00, a01, a02, a03 = A[0, 0], A[0, 1], A[0, 2], A[0, 3]
+    a10, a11, a12, a13 = A[1, 0], A[1, 1], A[1, 2], A[1, 3]
+    a20, a21, a22, a23 = A[2, 0], A[2, 1], A[2, 2], A[2, 3]
+    a30, a31, a32, a33 = A[3, 0], A[3, 1], A[3, 2], A[3, 3]
+    k0, k1, k2, k3 = K[0], K[1], K[2], K[3]
+    b0, b1, b2, b3 = B[0], B[1], B[2], B[3]
+    x0_, x1_, x2_, x3_ = x0[0], x0[1], x0[2], x0[3]
+    for k in range(N):
         s = working[k]
         if s != 0:
             # Step by step, as the certificate's rollout does: a jump x <- A^m x + g_m c would differ from it by
             # rounding, which the unstable A amplifies over a long free tail (by ~1e21 over 800 steps).
             u = s * limit
-            U[k] = u
-            for i in range(n):
-                t = B[i] * u
-                for j in range(n):
-                    t += A[i, j] * x[j]
-                xn[i] = t
-            for i in range(n):
-                x[i] = xn[i]
-            k += 1
+        elif k > last:
+            # The LQR tail, rolled out step by step: u_k = -K x_k of the same x that the certificate's rollout
+            # (through the unstable A) recomputes, so v_k = 0 exactly (u_{k+j} = F_j x_k would differ by
+            # rounding, which that rollout amplifies by ~1e21 over 800 steps).
+            u = -(0.0 + k0 * x0_ + k1 * x1_ + k2 * x2_ + k3 * x3_)
         else:
-            Kx = 0.0
-            for i in range(n):
-                Kx += K[i] * x[i]
-            if k > last:
-                # The LQR tail, rolled out step by step: u_k = -K x_k of the same x that the certificate's rollout
-                # (through the unstable A) recomputes, so v_k = 0 exactly (u_{k+j} = F_j x_k would differ by
-                # rounding, which that rollout amplifies by ~1e21 over 800 steps).
-                u = -Kx
-            else:
-                t = bb[k]
-                for i in range(n):
-                    t += G[k, i] * x[i]
-                u = -t / hh[k] - Kx
-            U[k] = u
-            for i in range(n):
-                t = B[i] * u
-                for j in range(n):
-                    t += A[i, j] * x[j]
-                xn[i] = t
-            for i in range(n):
-                x[i] = xn[i]
-            k += 1
+            Kx = 0.0 + k0 * x0_ + k1 * x1_ + k2 * x2_ + k3 * x3_
+            t = bb[k] + G[k, 0] * x0_ + G[k, 1] * x1_ + G[k, 2] * x2_ + G[k, 3] * x3_
+            u = -t / hh[k] - Kx
+        U[k] = u
+        n0 = b0 * u + a00 * x0_ + a01 * x1_ + a02 * x2_ + a03 * x3_
+        n1 = b1 * u + a10 * x0_ + a11 * x1_ + a12 * x2_ + a13 * x3_
+        n2 = b2 * u + a20 * x0_ + a21 * x1_ + a22 * x2_ + a23 * x3_
+        n3 = b3 * u + a30 * x0_ + a31 * x1_ + a32 * x2_ + a33 * x3_
+        x0_, x1_, x2_, x3_ = n0, n1, n2, n3
 
 
 @njit(cache=True)
@@ -530,53 +518,55 @@ def _kkt_head(A, B, K, w, x0, U, working, limit, grad, scale, last):  # pragma: 
         (primal, stationarity, dual, shift).
     """
     N = U.shape[0]
-    n = _NX
+    # 4x4 algebra on scalars (registers), each sum in the order t = first term; t += ... of the plain loops.
+    a00, a01, a02, a03 = A[0, 0], A[0, 1], A[0, 2], A[0, 3]
+    a10, a11, a12, a13 = A[1, 0], A[1, 1], A[1, 2], A[1, 3]
+    a20, a21, a22, a23 = A[2, 0], A[2, 1], A[2, 2], A[2, 3]
+    a30, a31, a32, a33 = A[3, 0], A[3, 1], A[3, 2], A[3, 3]
+    k0, k1, k2, k3 = K[0], K[1], K[2], K[3]
+    b0, b1, b2, b3 = B[0], B[1], B[2], B[3]
     v = np.empty(N)
     va = np.empty(N)
-    x = x0.copy()
-    xn = np.empty(n)
-    y = B.copy()  # Ac^m B
-    yn = np.empty(n)
+    x0_, x1_, x2_, x3_ = x0[0], x0[1], x0[2], x0[3]
+    y0, y1, y2, y3 = b0, b1, b2, b3  # Ac^m B
     lnorm = 1.0
     for k in range(N):
-        s = U[k]
-        sa = abs(U[k])
-        for i in range(n):
-            s += K[i] * x[i]
-            sa += abs(K[i] * x[i])
-        v[k] = s
-        va[k] = sa
-        for i in range(n):
-            t = B[i] * U[k]
-            for j in range(n):
-                t += A[i, j] * x[j]
-            xn[i] = t
-        for i in range(n):
-            x[i] = xn[i]
+        u = U[k]
+        c0, c1, c2, c3 = k0 * x0_, k1 * x1_, k2 * x2_, k3 * x3_
+        v[k] = u + c0 + c1 + c2 + c3
+        va[k] = abs(u) + abs(c0) + abs(c1) + abs(c2) + abs(c3)
+        n0 = b0 * u + a00 * x0_ + a01 * x1_ + a02 * x2_ + a03 * x3_
+        n1 = b1 * u + a10 * x0_ + a11 * x1_ + a12 * x2_ + a13 * x3_
+        n2 = b2 * u + a20 * x0_ + a21 * x1_ + a22 * x2_ + a23 * x3_
+        n3 = b3 * u + a30 * x0_ + a31 * x1_ + a32 * x2_ + a33 * x3_
+        x0_, x1_, x2_, x3_ = n0, n1, n2, n3
         if k > last:
-            ky = 0.0
-            for i in range(n):
-                ky += K[i] * y[i]
+            ky = 0.0 + k0 * y0 + k1 * y1 + k2 * y2 + k3 * y3
             lnorm += abs(ky)
-            for i in range(n):
-                t = -B[i] * ky
-                for j in range(n):
-                    t += A[i, j] * y[j]
-                yn[i] = t
-            for i in range(n):
-                y[i] = yn[i]
-    mu = np.zeros(n)
-    mua = np.zeros(n)
-    mn = np.empty(n)
-    man = np.empty(n)
+            n0 = -b0 * ky + a00 * y0 + a01 * y1 + a02 * y2 + a03 * y3
+            n1 = -b1 * ky + a10 * y0 + a11 * y1 + a12 * y2 + a13 * y3
+            n2 = -b2 * ky + a20 * y0 + a21 * y1 + a22 * y2 + a23 * y3
+            n3 = -b3 * ky + a30 * y0 + a31 * y1 + a32 * y2 + a33 * y3
+            y0, y1, y2, y3 = n0, n1, n2, n3
+    ab0, ab1, ab2, ab3 = abs(b0), abs(b1), abs(b2), abs(b3)
+    ak0, ak1, ak2, ak3 = abs(k0), abs(k1), abs(k2), abs(k3)
+    e00, e01, e02, e03 = abs(a00), abs(a01), abs(a02), abs(a03)
+    e10, e11, e12, e13 = abs(a10), abs(a11), abs(a12), abs(a13)
+    e20, e21, e22, e23 = abs(a20), abs(a21), abs(a22), abs(a23)
+    e30, e31, e32, e33 = abs(a30), abs(a31), abs(a32), abs(a33)
+    m0 = m1 = m2 = m3 = 0.0
+    p0 = p1 = p2 = p3 = 0.0  # |mu| sums
+    w2 = 2.0 * w
     primal = 0.0
     stat = 0.0
     dual = 0.0
     vtail = 0.0
     for j in range(N - 1, -1, -1):
+        vj = v[j]
+        vaj = va[j]
         if j > last:
-            gj = 2.0 * w * v[j]
-            sj = 2.0 * w * va[j] + 1e-300
+            gj = w2 * vj
+            sj = w2 * vaj + 1e-300
             grad[j] = gj
             scale[j] = sj
             e = abs(U[j]) - limit
@@ -585,16 +575,13 @@ def _kkt_head(A, B, K, w, x0, U, working, limit, grad, scale, last):  # pragma: 
             r = abs(gj) / sj
             if r > stat:
                 stat = r
-            if abs(v[j]) > vtail:
-                vtail = abs(v[j])
+            if abs(vj) > vtail:
+                vtail = abs(vj)
             continue
-        bm = 0.0
-        bma = 0.0
-        for i in range(n):
-            bm += B[i] * mu[i]
-            bma += abs(B[i]) * mua[i]
-        gj = 2.0 * w * (v[j] + bm)
-        sj = 2.0 * w * (va[j] + bma) + 1e-300
+        bm = 0.0 + b0 * m0 + b1 * m1 + b2 * m2 + b3 * m3
+        bma = 0.0 + ab0 * p0 + ab1 * p1 + ab2 * p2 + ab3 * p3
+        gj = w2 * (vj + bm)
+        sj = w2 * (vaj + bma) + 1e-300
         grad[j] = gj
         scale[j] = sj
         s = working[j]
@@ -612,18 +599,58 @@ def _kkt_head(A, B, K, w, x0, U, working, limit, grad, scale, last):  # pragma: 
             r = s * gj / sj
             if r > dual:
                 dual = r
-        for i in range(n):
-            t = K[i] * v[j]
-            ta = abs(K[i]) * va[j]
-            for l in range(n):
-                t += A[l, i] * mu[l]
-                ta += abs(A[l, i]) * mua[l]
-            mn[i] = t
-            man[i] = ta
-        for i in range(n):
-            mu[i] = mn[i]
-            mua[i] = man[i]
+        n0 = k0 * vj + a00 * m0 + a10 * m1 + a20 * m2 + a30 * m3
+        n1 = k1 * vj + a01 * m0 + a11 * m1 + a21 * m2 + a31 * m3
+        n2 = k2 * vj + a02 * m0 + a12 * m1 + a22 * m2 + a32 * m3
+        n3 = k3 * vj + a03 * m0 + a13 * m1 + a23 * m2 + a33 * m3
+        q0 = ak0 * vaj + e00 * p0 + e10 * p1 + e20 * p2 + e30 * p3
+        q1 = ak1 * vaj + e01 * p0 + e11 * p1 + e21 * p2 + e31 * p3
+        q2 = ak2 * vaj + e02 * p0 + e12 * p1 + e22 * p2 + e32 * p3
+        q3 = ak3 * vaj + e03 * p0 + e13 * p1 + e23 * p2 + e33 * p3
+        m0, m1, m2, m3 = n0, n1, n2, n3
+        p0, p1, p2, p3 = q0, q1, q2, q3
     return primal, stat, dual, lnorm * vtail
+
+
+@njit(cache=True)
+def _column(A, B, K, w, s, last, out, v):  # pragma: no cover - compiled
+    """Column ``s`` of the Hessian of the cost as :func:`_kkt_head` differentiates it (the adjoint taken as zero
+    after ``last``), into ``out`` (N,): the gradient of a unit input at step s from x0 = 0, by the same operations
+    as ``_kkt_head(A, B, K, w, 0, e_s, 0, inf, out, ., last)`` (so bit for bit its result) but without its rounding
+    scales and skipping the steps before s, where the state and v are exactly zero. ``v`` (N,) is workspace."""
+    N = out.shape[0]
+    # 4x4 algebra on scalars (registers), in the order of _kkt_head's loops: t = 0; t += a_0 x_0; ... t += a_3 x_3.
+    a00, a01, a02, a03 = A[0, 0], A[0, 1], A[0, 2], A[0, 3]
+    a10, a11, a12, a13 = A[1, 0], A[1, 1], A[1, 2], A[1, 3]
+    a20, a21, a22, a23 = A[2, 0], A[2, 1], A[2, 2], A[2, 3]
+    a30, a31, a32, a33 = A[3, 0], A[3, 1], A[3, 2], A[3, 3]
+    k0, k1, k2, k3 = K[0], K[1], K[2], K[3]
+    b0, b1, b2, b3 = B[0], B[1], B[2], B[3]
+    for k in range(s):
+        v[k] = 0.0
+    v[s] = 1.0
+    x0, x1, x2, x3 = b0, b1, b2, b3
+    for k in range(s + 1, N):
+        v[k] = 0.0 + k0 * x0 + k1 * x1 + k2 * x2 + k3 * x3
+        y0 = 0.0 + a00 * x0 + a01 * x1 + a02 * x2 + a03 * x3
+        y1 = 0.0 + a10 * x0 + a11 * x1 + a12 * x2 + a13 * x3
+        y2 = 0.0 + a20 * x0 + a21 * x1 + a22 * x2 + a23 * x3
+        y3 = 0.0 + a30 * x0 + a31 * x1 + a32 * x2 + a33 * x3
+        x0, x1, x2, x3 = y0, y1, y2, y3
+    m0 = m1 = m2 = m3 = 0.0
+    w2 = 2.0 * w
+    for j in range(N - 1, -1, -1):
+        vj = v[j]
+        if j > last:
+            out[j] = w2 * vj
+            continue
+        bm = 0.0 + b0 * m0 + b1 * m1 + b2 * m2 + b3 * m3
+        out[j] = w2 * (vj + bm)
+        n0 = k0 * vj + a00 * m0 + a10 * m1 + a20 * m2 + a30 * m3
+        n1 = k1 * vj + a01 * m0 + a11 * m1 + a21 * m2 + a31 * m3
+        n2 = k2 * vj + a02 * m0 + a12 * m1 + a22 * m2 + a32 * m3
+        n3 = k3 * vj + a03 * m0 + a13 * m1 + a23 * m2 + a33 * m3
+        m0, m1, m2, m3 = n0, n1, n2, n3
 
 
 @njit(cache=True)
@@ -678,13 +705,8 @@ def _certify(A, B, K, w, x0, U, working, limit, tol_p, tol_s, tol_d, grad, scale
             stiff[i] = chosen[i]
     columns = np.empty((m, N))
     col_scale = np.empty(N)
-    zeros_x = np.zeros(_NX)
-    zeros_w = np.zeros(N, dtype=np.int8)
-    unit = np.zeros(N)
     for i in range(m):
-        unit[stiff[i]] = 1.0
-        _kkt_head(A, B, K, w, zeros_x, unit, zeros_w, np.inf, columns[i], col_scale, last)
-        unit[stiff[i]] = 0.0
+        _column(A, B, K, w, stiff[i], last, columns[i], col_scale)
     H = np.empty((m, m))
     rhs = np.empty(m)
     for i in range(m):
@@ -952,6 +974,7 @@ def _compile() -> None:
     _riccati_runs(A, B, K, A, 1.0, x0, working, 1.0, tables, F, U, G, bb, hh)
     _kkt(A, B, K, 1.0, x0, U, working, 1.0, grad, scale)
     _kkt_head(A, B, K, 1.0, x0, U, working, 1.0, grad, scale, 0)
+    _column(A, B, K, 1.0, 0, 0, grad, scale)
     _certify(A, B, K, 1.0, x0, U, working, 1.0, 1e-9, 1e-7, 1e-9, grad, scale)
     _saturated(A, B, K, 1.0, x0, 1.0, 1, 1e-9, 1e-7, 1e-9, U.copy(), working.copy(), grad, scale)
     tol = (1e-9, 1e-7, 1e-9)
