@@ -86,3 +86,23 @@ def test_exact_returns_the_referees_optimum_at_n800(design, x):
     shifted = np.concatenate([[working[0]], spurious[:-1]])  # so that the solver's shift by one gives `spurious`
     U_warm, working_warm, _ = qp.solve(x, shifted)
     assert np.array_equal(working_warm, working) and abs(U_warm[0] - U[0]) <= 1e-9
+
+
+def test_exact_is_the_referees_optimum_where_the_reference_differs_at_2p5(design):
+    # The 2.5 N*m closed loop's state at t = 4.8 s (bench.state_sets.closed_loop_states(2.5), index 480; printed by
+    # analysis/exact_referee.py loop25), where the reference's polished u_0 and this solver's differ by 2.5e-6
+    # N*m, over the project's 1e-6. Both have the same working set; the referee certifies it and its u_0 is this
+    # solver's to 1e-9 N*m (measured 9.8e-14), while the reference is farther than 1e-6 (measured 2.5e-6).
+    horizon, limit = 200, 2.5
+    x = np.array([2.0496823530562143, 1.2178083430581756, 2.5244044836866557, -3.8333540068304774])
+    limited = dataclasses.replace(design, torque_limit=limit)
+    qp = make_qp(design, limit, horizon)
+    U, working, info = qp.solve(x)
+    verdict = Referee.from_program(MpcProblem(design=limited, horizon=horizon)).check(x, working)
+    assert not info.fallback and verdict.certified and verdict.agreement >= 50
+    assert abs(U[0] - verdict.U[0]) <= 1e-9
+    reference = ReferenceMpcProblem(design=limited, horizon=horizon)
+    U_ref = reference.solve(x)
+    assert U_ref is not None and reference.last_polished
+    assert np.array_equal(np.where(np.abs(U_ref) >= limit - 1e-9, np.sign(U_ref), 0), working)
+    assert abs(U_ref[0] - verdict.U[0]) > 1e-6

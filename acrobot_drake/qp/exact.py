@@ -83,11 +83,12 @@ the double cost of the right plan is 0.05% off the exact optimum's, the wrong pl
 
 **Known limits (measured).** On the benchmark's grid (N in 25, 100, 400, 800; 1, 3 and 10 N*m; cold boxes,
 fallen and spinning states, ``python -m acrobot_drake.bench.exact --grid-only --grid-count 40``) no state fell back
-and every solve took at most ~1.1 ms CPU. After the rule above, 178 answers at N = 400 and 800 (warm along
-sequences of unrelated states and cold; box, fallen and spinning states) were all certified by the referee, with
-u_0 equal to the referee's to 1e-9 N*m, and warm and cold gave the same working set at every state. Where the
-reference's own polish succeeded on stiff plans it has the same W as this solver but the larger error: on the
-2.5 N*m closed loop (t = 4.8 s) it is 2.5e-6 N*m from the referee's u_0, this solver 1e-13.
+and every solve took at most 0.86 ms CPU (p99 0.75-0.83 ms at N = 800; noisy, shared machine). After the rule
+above, 178 answers at N = 400 and 800 (warm along sequences of unrelated states and cold; box, fallen and spinning
+states) were all certified by the referee, with u_0 equal to the referee's to 1e-9 N*m, and warm and cold gave the
+same working set at every state. Where the reference's own polish succeeded on stiff plans it has the same W as
+this solver but the larger error: on the 2.5 N*m closed loop (t = 4.8 s) it is 2.5e-6 N*m from the referee's u_0,
+this solver 1e-13.
 
 The instance holds only constants; the working set is the caller's to keep (e.g. in a Drake Context).
 """
