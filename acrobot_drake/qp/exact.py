@@ -1271,33 +1271,40 @@ class ExactMpcQp:
 
         # Stage 3 (first when cold or the warm start is saturated: two certificates, no recursion): the whole
         # horizon at one bound.
+        warm_used = warm is not None and np.any(warm[1:] != 0)
         saturated_first = warm is None or not np.any(start[: N - 1] == 0)
-        last = float(self._last_row @ x0)
-        margin = 1e-6 * self.limit
-        if saturated_first and (
-            last + self.limit * self._last_gain >= self.limit - margin
-            or last - self.limit * self._last_gain <= -self.limit + margin
-        ):
-            U_sat, W_sat = np.empty(N), np.empty(N, dtype=np.int8)
-            sign, *res = _saturated(
-                self.A,
-                self.B,
-                self.K,
-                self.weight,
-                x0,
-                self.limit,
-                1 if f[0] > 0 else -1,
-                self.tol_p,
-                self.tol_s,
-                self.tol_d,
-                U_sat,
-                W_sat,
-                grad,
-                scale,
-            )
-            iterations += 1 if sign == (1 if f[0] > 0 else -1) else 2
-            if sign != 0:
-                yield U_sat.copy(), W_sat.copy(), ExactMpcInfo(iterations, *res, False, "saturated", "certified")
+
+        def saturated_stage():
+            nonlocal iterations
+            last = float(self._last_row @ x0)
+            margin = 1e-6 * self.limit
+            if (
+                last + self.limit * self._last_gain >= self.limit - margin
+                or last - self.limit * self._last_gain <= -self.limit + margin
+            ):
+                U_sat, W_sat = np.empty(N), np.empty(N, dtype=np.int8)
+                sign, *res = _saturated(
+                    self.A,
+                    self.B,
+                    self.K,
+                    self.weight,
+                    x0,
+                    self.limit,
+                    1 if f[0] > 0 else -1,
+                    self.tol_p,
+                    self.tol_s,
+                    self.tol_d,
+                    U_sat,
+                    W_sat,
+                    grad,
+                    scale,
+                )
+                iterations += 1 if sign == (1 if f[0] > 0 else -1) else 2
+                if sign != 0:
+                    yield U_sat.copy(), W_sat.copy(), ExactMpcInfo(iterations, *res, False, "saturated", "certified")
+
+        if saturated_first:
+            yield from saturated_stage()
         # Stage 2: primal-dual iterations.
         working = start.copy()
         status, its, res = run(working, self.max_pdas_iterations, False)
@@ -1306,6 +1313,31 @@ class ExactMpcQp:
             yield U.copy(), working.copy(), ExactMpcInfo(iterations, *res, False, "pdas", "certified")
         else:
             why.append(f"pdas: {_STATUS_TEXT[status]}")
+        if warm_used and not found_any[0]:
+            # Stage 2b: the warm start did not certify (a push, or a warm start from an unrelated state): the cold
+            # start's stages, before going on from the warm one. Measured at N = 800 along sequences of unrelated
+            # states: without them the warm path reached DAQP (34-65 ms) where the cold one answered in < 0.6 ms.
+            cold = np.zeros(N, dtype=np.int8)
+            cold[f > self.limit] = 1
+            cold[f < -self.limit] = -1
+            if not saturated_first:
+                yield from saturated_stage()
+            if not found_any[0]:
+                working = cold.copy()
+                status_cold, its, res = run(working, self.max_pdas_iterations, False)
+                iterations += its
+                if status_cold == _CERTIFIED:
+                    yield U.copy(), working.copy(), ExactMpcInfo(iterations, *res, False, "cold pdas", "certified")
+            if not found_any[0]:
+                working = cold.copy()
+                status_cold, its, res = run(working, min(self.max_short_run_iterations, self.max_run_iterations), True)
+                iterations += its
+                if status_cold == _CERTIFIED:
+                    yield (
+                        U.copy(),
+                        working.copy(),
+                        ExactMpcInfo(iterations, *res, False, "cold one-per-run", "certified"),
+                    )
         # Stage 5a: a few one-per-run iterations (they finish most plans that are no single switch).
         working = start.copy()
         short = min(self.max_short_run_iterations, self.max_run_iterations)
