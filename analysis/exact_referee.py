@@ -3,10 +3,13 @@
     PYTHONPATH=$PWD python analysis/exact_referee.py cases      # the N = 800, 3 N*m states of the Limits section
     PYTHONPATH=$PWD python analysis/exact_referee.py sweep      # every answer along unrelated sequences, refereed
     PYTHONPATH=$PWD python analysis/exact_referee.py loop25     # the 2.5 N*m closed loop: exact, reference, referee
+    PYTHONPATH=$PWD python analysis/exact_referee.py crosscheck # warm vs cold in double only, seeds 100-159, timed
 
 ``cases``: the states where main's solver (before the provisional-certificate rule) returned different plans
 warm and cold: sequence ``seed`` of :func:`sequence`, state ``index``, solved warm along the sequence and cold.
 ``sweep``: N = 800 and 400 at 3, 1 and 10 N*m, seeds 2 and 3, every answer with a held step refereed.
+``crosscheck``: N = 800 and 400 at 3, 1 and 10 N*m, seeds 100-159 of :func:`sequence` (composition 2), each
+state solved warm along the sequence and cold: working sets that differ, fallbacks, solves over 2 ms CPU.
 ``loop25``: the states of the 2.5 N*m closed loop (bench.state_sets) where the reference's polished u_0 differs
 from this solver's by more than 1e-7 N*m, with the referee's verdict on both working sets.
 """
@@ -135,6 +138,42 @@ def loop25(design) -> None:
         )
 
 
+def crosscheck(design) -> None:
+    import time
+
+    cpu, solves, differ, fallbacks, by_cost = [], 0, 0, 0, 0
+    for horizon in (800, 400):
+        for limit in (3.0, 1.0, 10.0):
+            qp, _, _ = tools(design, horizon, limit)
+            for seed in range(100, 160):
+                working = None
+                for i, x in enumerate(sequence(seed, 2)):
+                    t = time.process_time()
+                    U_warm, working, info_warm = qp.solve(x, working)
+                    cpu.append(time.process_time() - t)
+                    t = time.process_time()
+                    U_cold, W_cold, info_cold = qp.solve(x)
+                    cpu.append(time.process_time() - t)
+                    solves += 2
+                    by_cost += ("lowest" in info_warm.status) + ("lowest" in info_cold.status)
+                    fallbacks += info_warm.fallback + info_cold.fallback
+                    if not info_warm.fallback and not info_cold.fallback and not np.array_equal(working, W_cold):
+                        differ += 1
+                        print("  warm and cold differ:", horizon, limit, seed, i, x.tolist())
+                    for name, info, ms in (("warm", info_warm, cpu[-2]), ("cold", info_cold, cpu[-1])):
+                        if ms > 2e-3:
+                            print(
+                                f"  over 2 ms: N {horizon} {limit:g} N*m seed {seed} state {i} {name}: "
+                                f"{ms * 1e3:.2f} ms, "
+                                f"{info.method}, {info.iterations} working sets"
+                            )
+    ms = np.array(cpu) * 1e3
+    print(
+        f"{solves} solves: {differ} states with warm != cold, {fallbacks} fallbacks, {by_cost} chosen by cost; CPU "
+        f"median {np.median(ms):.3f}, p99 {np.percentile(ms, 99):.3f}, max {ms.max():.3f} ms"
+    )
+
+
 if __name__ == "__main__":
     what = sys.argv[1] if len(sys.argv) > 1 else "cases"
-    {"cases": cases, "sweep": sweep, "loop25": loop25}[what](design_for(Scenario()))
+    {"cases": cases, "sweep": sweep, "loop25": loop25, "crosscheck": crosscheck}[what](design_for(Scenario()))

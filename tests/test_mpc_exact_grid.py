@@ -167,3 +167,30 @@ def test_saturated_plans_are_found_first(design, horizon, limit):
                 assert info.method == "saturated" and info.iterations <= 2
                 assert np.array_equal(W, working)
     assert found >= 3
+
+
+def test_a_wrong_warm_start_falls_back_to_the_cold_stages(design):
+    # N = 800, 1 N*m: the third state of a sequence of unrelated states (seed 139: four box x1 states, ...), warm-
+    # started from the second's working set. Before the cold stages followed a failed warm primal-dual stage, this
+    # solve went through every stage to DAQP (64 working sets; measured 65 ms CPU) while the cold solve of the same
+    # state needed 16. Now it must be answered before DAQP, with the cold solve's working set.
+    from acrobot_drake.bench.state_sets import spinning_states
+
+    horizon, limit = 800, 1.0
+    qp = make_qp(design, limit, horizon)
+    rng = np.random.default_rng(139)
+    states = np.vstack(
+        [
+            box_states(rng, 4, 1),
+            box_states(rng, 6, 10),
+            box_states(rng, 4, 3),
+            fallen_states(rng, 2),
+            spinning_states(rng, 2),
+        ]
+    )
+    working = None
+    for x in states[:3]:
+        U, working, info = qp.solve(x, working)
+    assert not info.fallback and info.method != "daqp", info
+    U_cold, W_cold, info_cold = qp.solve(states[2])
+    assert np.array_equal(working, W_cold) and info_cold.method != "daqp"
