@@ -106,3 +106,20 @@ def test_exact_is_the_referees_optimum_where_the_reference_differs_at_2p5(design
     assert U_ref is not None and reference.last_polished
     assert np.array_equal(np.where(np.abs(U_ref) >= limit - 1e-9, np.sign(U_ref), 0), working)
     assert abs(U_ref[0] - verdict.U[0]) > 1e-6
+
+
+def test_a_switch_then_a_run_that_ends_before_the_horizon(design):
+    # N = 800, 3 N*m, a box x1 state (the first of seed 105's box states) whose optimum is 11 steps at +limit, one
+    # free step, 185 steps at -limit, then the free LQR tail: no one-switch family has that shape, and only the long
+    # one-per-run stage found it (308 working sets). The run-end search must find it, and the referee certify it.
+    horizon, limit = 800, 3.0
+    x = np.array([0.0041458600080463365, 0.07371896632218873, -0.01209811633660129, 0.0010056512654631645])
+    qp = make_qp(design, limit, horizon)
+    U, working, info = qp.solve(x)
+    assert info.method == "switch+run end", info
+    expected = np.zeros(horizon, dtype=np.int8)
+    expected[:11], expected[12:197] = 1, -1
+    assert np.array_equal(working, expected)
+    referee = Referee.from_program(MpcProblem(design=dataclasses.replace(design, torque_limit=limit), horizon=horizon))
+    verdict = referee.check(x, working, cross_check=False)
+    assert verdict.certified and abs(verdict.U[0] - U[0]) <= 1e-9

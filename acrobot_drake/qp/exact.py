@@ -30,11 +30,15 @@ No dense factorisation is formed, so nothing squares cond(L_W) (Drake's equality
 3. Primal-dual active-set iterations (violated free steps join W, held steps whose multiplier has the wrong sign
    leave, all at once; at most 6), from the caller's previous W shifted by one step (warm) or from the steps where
    the LQR plan breaks the limit (cold). Usually 1-3 iterations near upright; they cycle on long saturated plans.
+   If a warm start fails here, the cold start's stages 2-4 run next (a push, or a warm start from an unrelated
+   state: at N = 800 the warm path otherwise reached DAQP, 34-65 ms, where the cold one took < 0.6 ms).
 4. A few (10) "one-per-run" iterations from the same start: violated free steps join, and in each run of steps
    held at one bound only the step with the largest wrong multiplier leaves.
 5. A search over one switch (:meth:`ExactMpcQp._switch_search`, compiled): a run at one bound, one free step,
    then free steps or a run at the other bound, bisected on the switching step (the shape of most unrecoverable
    plans); then primal-dual iterations from each family's closest in-bounds probe (a switch found, the tail off).
+   Then, from the closest probes of the families with a second run, a bisection over that run's end, freeing the
+   steps after it (:meth:`ExactMpcQp._run_end_search`: a switch, a run at the other bound, the LQR tail).
 6. The rest of the one-per-run iterations (up to 2 N + 10 in all).
 7. DAQP (a dual active-set QP solver in C) on the condensed pre-stabilised QP proposes a W, polished by the
    recursion.
@@ -1350,7 +1354,7 @@ class ExactMpcQp:
         families = [(first, 0), (first, -first), (-first, first)]
         if np.any(start == -first):  # the start already switches: that family first
             families[0], families[1] = families[1], families[0]
-        nearest = []
+        nearest, second_run = [], []
         for sign, tail in families:
             found, its, closest = self._switch_search(x0, sign, tail)
             iterations += its
@@ -1360,6 +1364,8 @@ class ExactMpcQp:
                 continue
             if closest is not None:
                 nearest.append(closest)
+                if tail != 0:
+                    second_run.append(closest)
         why.append("switch: none certified")
         # Stage 4b: primal-dual iterations from the closest probes (a switch found, the rest of W off by a few).
         for closest in nearest:
@@ -1368,6 +1374,17 @@ class ExactMpcQp:
             iterations += its
             if status_near == _CERTIFIED:
                 yield U.copy(), working_near.copy(), ExactMpcInfo(iterations, *res, False, "switch+pdas", "certified")
+        # Stage 4c: a switch, then a run at the other bound that ends before the horizon (a free tail): bisection
+        # over the run's end from the closest probes of the switch families.
+        if not found_any[0]:
+            for closest in second_run:
+                found, its = self._run_end_search(x0, closest)
+                iterations += its
+                if found is not None:
+                    yield *found[:2], ExactMpcInfo(iterations, *found[2], False, "switch+run end", "certified")
+                    if found_any[0]:
+                        continue
+                    break
         if found_any[0]:
             return  # the expensive stages below only when nothing has been certified
         # Stage 5b: the rest of the one-per-run iterations, from where 5a stopped.
@@ -1442,6 +1459,74 @@ class ExactMpcQp:
             closest,
         )
         return ((U, working, tuple(res)) if found else None), probes, (closest if has_closest else None)
+
+    def _run_end_search(self, x0: np.ndarray, closest: np.ndarray):
+        """Bisection over the end e of the second run of a switch probe: W holds steps < b at one bound, frees b,
+        holds b < k < e at the other bound and frees k >= e (the LQR tail). Optima of this shape (measured: N = 800,
+        3 N*m, a box x1 state, and N = 400, 1 N*m) have no one-switch family, and the one-per-run stage needed
+        226-308 working sets for them. The first free tail step beyond the run's bound -> e later; a wrong
+        multiplier inside the run -> e earlier; anything else ends the search. Only a certified probe is returned.
+
+        Returns:
+            ((U, working, residuals) or None, probes).
+        """
+        N = self.horizon
+        free = np.flatnonzero(closest == 0)
+        if free.size == 0 or free[0] + 1 >= N or closest[free[0] + 1] == 0:
+            return None, 0
+        b = int(free[0])
+        second = int(closest[b + 1])
+        U, G, bb, hh = np.empty(N), np.empty((N, _NX)), np.empty(N), np.empty(N)
+        grad, scale = np.empty(N), np.empty(N)
+        working = np.empty(N, dtype=np.int8)
+        lo, hi, probes = b + 2, N - 1, 0
+        while lo <= hi:
+            e = (lo + hi) // 2
+            working[:b] = closest[:b]
+            working[b] = 0
+            working[b + 1 : e] = second
+            working[e:] = 0
+            _riccati_runs(
+                self.A,
+                self.B,
+                self.K,
+                self.Ac,
+                self.weight,
+                x0,
+                working,
+                self.limit,
+                self._tables,
+                self.F,
+                U,
+                G,
+                bb,
+                hh,
+            )
+            res = _certify(
+                self.A,
+                self.B,
+                self.K,
+                self.weight,
+                x0,
+                U,
+                working,
+                self.limit,
+                self.tol_p,
+                self.tol_s,
+                self.tol_d,
+                grad,
+                scale,
+            )
+            probes += 1
+            if self.certified(res):
+                return (U, working.copy(), res), probes
+            if second * U[e] > self.limit + self.tol_p:
+                lo = e + 1
+            elif np.any(working[b + 1 : e] * grad[b + 1 : e] > self.tol_d * scale[b + 1 : e]):
+                hi = e - 1
+            else:
+                break
+        return None, probes
 
     def condensed(self) -> tuple[np.ndarray, np.ndarray]:
         """The condensed pre-stabilised QP's data: (L (N, N), F (N, 4)) with u = F x0 + L v.
