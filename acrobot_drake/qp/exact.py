@@ -30,11 +30,15 @@ No dense factorisation is formed, so nothing squares cond(L_W) (Drake's equality
 3. Primal-dual active-set iterations (violated free steps join W, held steps whose multiplier has the wrong sign
    leave, all at once; at most 6), from the caller's previous W shifted by one step (warm) or from the steps where
    the LQR plan breaks the limit (cold). Usually 1-3 iterations near upright; they cycle on long saturated plans.
+   If a warm start fails here, the cold start's stages 2-4 run next (a push, or a warm start from an unrelated
+   state: at N = 800 the warm path otherwise reached DAQP, 34-65 ms, where the cold one took < 0.6 ms).
 4. A few (10) "one-per-run" iterations from the same start: violated free steps join, and in each run of steps
    held at one bound only the step with the largest wrong multiplier leaves.
 5. A search over one switch (:meth:`ExactMpcQp._switch_search`, compiled): a run at one bound, one free step,
    then free steps or a run at the other bound, bisected on the switching step (the shape of most unrecoverable
    plans); then primal-dual iterations from each family's closest in-bounds probe (a switch found, the tail off).
+   Then, from the closest probes of the families with a second run, a bisection over that run's end, freeing the
+   steps after it (:meth:`ExactMpcQp._run_end_search`: a switch, a run at the other bound, the LQR tail).
 6. The rest of the one-per-run iterations (up to 2 N + 10 in all).
 7. DAQP (a dual active-set QP solver in C) on the condensed pre-stabilised QP proposes a W, polished by the
    recursion.
@@ -64,15 +68,31 @@ constraint per iteration, 200-400 iterations on long saturated plans, 5-14 ms pe
 recursion inside the stages above is both the exact polish and 10-100x faster. The loops are compiled with numba
 (a well-kept JIT compiler for numpy code): in plain Python one 4x4 recursion over N = 200 costs ~1 ms.
 
+**Marginal certificates (measured with the 100-digit referee, :mod:`acrobot_drake.qp.referee`).** Where a free step
+sits before a long held run, the plan's multipliers are differences of huge terms (the cost's curvature in u_10 is
+1.0e42 at N = 800, 3 N*m; the double plan's u_10 is 1.0e-14 N*m, 45 ulp, from the exact restricted optimum), so
+the double certificate cannot always decide them. The QP itself is decided by its data: perturbing x0 by 1e-14
+relative moves the referee's multipliers by at most 368 against magnitudes 1e8-1e13. On main's solver, warm/cold
+cross-checks at N = 800, 3 N*m (``analysis/exact_referee.py``: sequences of unrelated states) found 4 states where
+the one-per-run iterations returned, certified, a plan with a spurious 15-step run at the opposite bound near step
+250: the referee finds its multiplier at that run's first step wrong-signed (-1.1e13 to -3.9e13) and its cost
+2.3-5.8% above the optimum's. Each passed with a wrong-signed multiplier just under the tolerance (relative
+5.7e-13 to 1e-12 against 1e-12); of 648 other answers at N = 200-800, 645 had no wrong-signed multiplier at all
+and 3 had 4e-13-6e-13 (the one the referee checked, N = 400, was right). So a certificate with any wrong-signed
+multiplier is *provisional*: :meth:`ExactMpcQp.solve` goes on through the cheap stages (saturated, primal-dual,
+one-per-run, switch search; not the long one-per-run tail nor DAQP) and returns the certified plan of lowest cost
+(the program's objective by a rollout with compensated summation, :meth:`ExactMpcQp.cost`), stopping at the first
+certificate with no wrong-signed multiplier. The cost decides where the certificate cannot: at the state above
+the double cost of the right plan is 0.05% off the exact optimum's, the wrong plan 2.9% above it.
+
 **Known limits (measured).** On the benchmark's grid (N in 25, 100, 400, 800; 1, 3 and 10 N*m; cold boxes,
-fallen and spinning states, ``python -m acrobot_drake.bench.exact --grid-only``) no state fell back and every
-solve took at most ~1.2 ms CPU (main: 4 fallbacks of 1440 and up to 1 s). At N = 800 the certificate cannot
-always tell two plans apart in double precision: on 1 of 110 states of a warm/cold cross-check at N = 400-800
-(3 N*m, a box x10 state) the cold answer's switch sits one step off the warm one's and its cost is 0.26% higher,
-both certified, their u_0 1.8 N*m apart; on another (N = 800, 1 N*m) the plans differ at step 250 with u_0 equal.
-Where the reference's own polish succeeded on stiff plans (a free step before a long held run), it and this solver
-have the same W, and the reference's plan has the larger KKT residual (1e-9 relative against 1e-16); they then
-differ by up to ~3e-6 N*m over the plan (1.3e-7 N*m in u_0 on the 2.5 N*m closed loop).
+fallen and spinning states, ``python -m acrobot_drake.bench.exact --grid-only --grid-count 40``) no state fell back
+and every solve took at most 0.86 ms CPU (p99 0.75-0.83 ms at N = 800; noisy, shared machine). After the rule
+above, 178 answers at N = 400 and 800 (warm along sequences of unrelated states and cold; box, fallen and spinning
+states) were all certified by the referee, with u_0 equal to the referee's to 1e-9 N*m, and warm and cold gave the
+same working set at every state. Where the reference's own polish succeeded on stiff plans it has the same W as
+this solver but the larger error: on the 2.5 N*m closed loop (t = 4.8 s) it is 2.5e-6 N*m from the referee's u_0,
+this solver 1e-13.
 
 The instance holds only constants; the working set is the caller's to keep (e.g. in a Drake Context).
 """
@@ -375,47 +395,35 @@ def _riccati_runs(A, B, K, Ac, w, x0, working, limit, tables, F, U, G, bb, hh): 
             p[i] = pn[i]
             for j in range(n):
                 P[i, j] = Pn[i, j]
-    x = x0.copy()
-    xn = np.empty(n)
-    k = 0
-    while k < N:
+    # Forward, on scalars (registers), each sum in the order of the plain loops (t = first term; t += ...).
+    a00, a01, a02, a03 = A[0, 0], A[0, 1], A[0, 2], A[0, 3]
+    a10, a11, a12, a13 = A[1, 0], A[1, 1], A[1, 2], A[1, 3]
+    a20, a21, a22, a23 = A[2, 0], A[2, 1], A[2, 2], A[2, 3]
+    a30, a31, a32, a33 = A[3, 0], A[3, 1], A[3, 2], A[3, 3]
+    k0, k1, k2, k3 = K[0], K[1], K[2], K[3]
+    b0, b1, b2, b3 = B[0], B[1], B[2], B[3]
+    x0_, x1_, x2_, x3_ = x0[0], x0[1], x0[2], x0[3]
+    for k in range(N):
         s = working[k]
         if s != 0:
             # Step by step, as the certificate's rollout does: a jump x <- A^m x + g_m c would differ from it by
             # rounding, which the unstable A amplifies over a long free tail (by ~1e21 over 800 steps).
             u = s * limit
-            U[k] = u
-            for i in range(n):
-                t = B[i] * u
-                for j in range(n):
-                    t += A[i, j] * x[j]
-                xn[i] = t
-            for i in range(n):
-                x[i] = xn[i]
-            k += 1
+        elif k > last:
+            # The LQR tail, rolled out step by step: u_k = -K x_k of the same x that the certificate's rollout
+            # (through the unstable A) recomputes, so v_k = 0 exactly (u_{k+j} = F_j x_k would differ by
+            # rounding, which that rollout amplifies by ~1e21 over 800 steps).
+            u = -(0.0 + k0 * x0_ + k1 * x1_ + k2 * x2_ + k3 * x3_)
         else:
-            Kx = 0.0
-            for i in range(n):
-                Kx += K[i] * x[i]
-            if k > last:
-                # The LQR tail, rolled out step by step: u_k = -K x_k of the same x that the certificate's rollout
-                # (through the unstable A) recomputes, so v_k = 0 exactly (u_{k+j} = F_j x_k would differ by
-                # rounding, which that rollout amplifies by ~1e21 over 800 steps).
-                u = -Kx
-            else:
-                t = bb[k]
-                for i in range(n):
-                    t += G[k, i] * x[i]
-                u = -t / hh[k] - Kx
-            U[k] = u
-            for i in range(n):
-                t = B[i] * u
-                for j in range(n):
-                    t += A[i, j] * x[j]
-                xn[i] = t
-            for i in range(n):
-                x[i] = xn[i]
-            k += 1
+            Kx = 0.0 + k0 * x0_ + k1 * x1_ + k2 * x2_ + k3 * x3_
+            t = bb[k] + G[k, 0] * x0_ + G[k, 1] * x1_ + G[k, 2] * x2_ + G[k, 3] * x3_
+            u = -t / hh[k] - Kx
+        U[k] = u
+        n0 = b0 * u + a00 * x0_ + a01 * x1_ + a02 * x2_ + a03 * x3_
+        n1 = b1 * u + a10 * x0_ + a11 * x1_ + a12 * x2_ + a13 * x3_
+        n2 = b2 * u + a20 * x0_ + a21 * x1_ + a22 * x2_ + a23 * x3_
+        n3 = b3 * u + a30 * x0_ + a31 * x1_ + a32 * x2_ + a33 * x3_
+        x0_, x1_, x2_, x3_ = n0, n1, n2, n3
 
 
 @njit(cache=True)
@@ -515,53 +523,55 @@ def _kkt_head(A, B, K, w, x0, U, working, limit, grad, scale, last):  # pragma: 
         (primal, stationarity, dual, shift).
     """
     N = U.shape[0]
-    n = _NX
+    # 4x4 algebra on scalars (registers), each sum in the order t = first term; t += ... of the plain loops.
+    a00, a01, a02, a03 = A[0, 0], A[0, 1], A[0, 2], A[0, 3]
+    a10, a11, a12, a13 = A[1, 0], A[1, 1], A[1, 2], A[1, 3]
+    a20, a21, a22, a23 = A[2, 0], A[2, 1], A[2, 2], A[2, 3]
+    a30, a31, a32, a33 = A[3, 0], A[3, 1], A[3, 2], A[3, 3]
+    k0, k1, k2, k3 = K[0], K[1], K[2], K[3]
+    b0, b1, b2, b3 = B[0], B[1], B[2], B[3]
     v = np.empty(N)
     va = np.empty(N)
-    x = x0.copy()
-    xn = np.empty(n)
-    y = B.copy()  # Ac^m B
-    yn = np.empty(n)
+    x0_, x1_, x2_, x3_ = x0[0], x0[1], x0[2], x0[3]
+    y0, y1, y2, y3 = b0, b1, b2, b3  # Ac^m B
     lnorm = 1.0
     for k in range(N):
-        s = U[k]
-        sa = abs(U[k])
-        for i in range(n):
-            s += K[i] * x[i]
-            sa += abs(K[i] * x[i])
-        v[k] = s
-        va[k] = sa
-        for i in range(n):
-            t = B[i] * U[k]
-            for j in range(n):
-                t += A[i, j] * x[j]
-            xn[i] = t
-        for i in range(n):
-            x[i] = xn[i]
+        u = U[k]
+        c0, c1, c2, c3 = k0 * x0_, k1 * x1_, k2 * x2_, k3 * x3_
+        v[k] = u + c0 + c1 + c2 + c3
+        va[k] = abs(u) + abs(c0) + abs(c1) + abs(c2) + abs(c3)
+        n0 = b0 * u + a00 * x0_ + a01 * x1_ + a02 * x2_ + a03 * x3_
+        n1 = b1 * u + a10 * x0_ + a11 * x1_ + a12 * x2_ + a13 * x3_
+        n2 = b2 * u + a20 * x0_ + a21 * x1_ + a22 * x2_ + a23 * x3_
+        n3 = b3 * u + a30 * x0_ + a31 * x1_ + a32 * x2_ + a33 * x3_
+        x0_, x1_, x2_, x3_ = n0, n1, n2, n3
         if k > last:
-            ky = 0.0
-            for i in range(n):
-                ky += K[i] * y[i]
+            ky = 0.0 + k0 * y0 + k1 * y1 + k2 * y2 + k3 * y3
             lnorm += abs(ky)
-            for i in range(n):
-                t = -B[i] * ky
-                for j in range(n):
-                    t += A[i, j] * y[j]
-                yn[i] = t
-            for i in range(n):
-                y[i] = yn[i]
-    mu = np.zeros(n)
-    mua = np.zeros(n)
-    mn = np.empty(n)
-    man = np.empty(n)
+            n0 = -b0 * ky + a00 * y0 + a01 * y1 + a02 * y2 + a03 * y3
+            n1 = -b1 * ky + a10 * y0 + a11 * y1 + a12 * y2 + a13 * y3
+            n2 = -b2 * ky + a20 * y0 + a21 * y1 + a22 * y2 + a23 * y3
+            n3 = -b3 * ky + a30 * y0 + a31 * y1 + a32 * y2 + a33 * y3
+            y0, y1, y2, y3 = n0, n1, n2, n3
+    ab0, ab1, ab2, ab3 = abs(b0), abs(b1), abs(b2), abs(b3)
+    ak0, ak1, ak2, ak3 = abs(k0), abs(k1), abs(k2), abs(k3)
+    e00, e01, e02, e03 = abs(a00), abs(a01), abs(a02), abs(a03)
+    e10, e11, e12, e13 = abs(a10), abs(a11), abs(a12), abs(a13)
+    e20, e21, e22, e23 = abs(a20), abs(a21), abs(a22), abs(a23)
+    e30, e31, e32, e33 = abs(a30), abs(a31), abs(a32), abs(a33)
+    m0 = m1 = m2 = m3 = 0.0
+    p0 = p1 = p2 = p3 = 0.0  # |mu| sums
+    w2 = 2.0 * w
     primal = 0.0
     stat = 0.0
     dual = 0.0
     vtail = 0.0
     for j in range(N - 1, -1, -1):
+        vj = v[j]
+        vaj = va[j]
         if j > last:
-            gj = 2.0 * w * v[j]
-            sj = 2.0 * w * va[j] + 1e-300
+            gj = w2 * vj
+            sj = w2 * vaj + 1e-300
             grad[j] = gj
             scale[j] = sj
             e = abs(U[j]) - limit
@@ -570,16 +580,13 @@ def _kkt_head(A, B, K, w, x0, U, working, limit, grad, scale, last):  # pragma: 
             r = abs(gj) / sj
             if r > stat:
                 stat = r
-            if abs(v[j]) > vtail:
-                vtail = abs(v[j])
+            if abs(vj) > vtail:
+                vtail = abs(vj)
             continue
-        bm = 0.0
-        bma = 0.0
-        for i in range(n):
-            bm += B[i] * mu[i]
-            bma += abs(B[i]) * mua[i]
-        gj = 2.0 * w * (v[j] + bm)
-        sj = 2.0 * w * (va[j] + bma) + 1e-300
+        bm = 0.0 + b0 * m0 + b1 * m1 + b2 * m2 + b3 * m3
+        bma = 0.0 + ab0 * p0 + ab1 * p1 + ab2 * p2 + ab3 * p3
+        gj = w2 * (vj + bm)
+        sj = w2 * (vaj + bma) + 1e-300
         grad[j] = gj
         scale[j] = sj
         s = working[j]
@@ -597,18 +604,58 @@ def _kkt_head(A, B, K, w, x0, U, working, limit, grad, scale, last):  # pragma: 
             r = s * gj / sj
             if r > dual:
                 dual = r
-        for i in range(n):
-            t = K[i] * v[j]
-            ta = abs(K[i]) * va[j]
-            for l in range(n):
-                t += A[l, i] * mu[l]
-                ta += abs(A[l, i]) * mua[l]
-            mn[i] = t
-            man[i] = ta
-        for i in range(n):
-            mu[i] = mn[i]
-            mua[i] = man[i]
+        n0 = k0 * vj + a00 * m0 + a10 * m1 + a20 * m2 + a30 * m3
+        n1 = k1 * vj + a01 * m0 + a11 * m1 + a21 * m2 + a31 * m3
+        n2 = k2 * vj + a02 * m0 + a12 * m1 + a22 * m2 + a32 * m3
+        n3 = k3 * vj + a03 * m0 + a13 * m1 + a23 * m2 + a33 * m3
+        q0 = ak0 * vaj + e00 * p0 + e10 * p1 + e20 * p2 + e30 * p3
+        q1 = ak1 * vaj + e01 * p0 + e11 * p1 + e21 * p2 + e31 * p3
+        q2 = ak2 * vaj + e02 * p0 + e12 * p1 + e22 * p2 + e32 * p3
+        q3 = ak3 * vaj + e03 * p0 + e13 * p1 + e23 * p2 + e33 * p3
+        m0, m1, m2, m3 = n0, n1, n2, n3
+        p0, p1, p2, p3 = q0, q1, q2, q3
     return primal, stat, dual, lnorm * vtail
+
+
+@njit(cache=True)
+def _column(A, B, K, w, s, last, out, v):  # pragma: no cover - compiled
+    """Column ``s`` of the Hessian of the cost as :func:`_kkt_head` differentiates it (the adjoint taken as zero
+    after ``last``), into ``out`` (N,): the gradient of a unit input at step s from x0 = 0, by the same operations
+    as ``_kkt_head(A, B, K, w, 0, e_s, 0, inf, out, ., last)`` (so bit for bit its result) but without its rounding
+    scales and skipping the steps before s, where the state and v are exactly zero. ``v`` (N,) is workspace."""
+    N = out.shape[0]
+    # 4x4 algebra on scalars (registers), in the order of _kkt_head's loops: t = 0; t += a_0 x_0; ... t += a_3 x_3.
+    a00, a01, a02, a03 = A[0, 0], A[0, 1], A[0, 2], A[0, 3]
+    a10, a11, a12, a13 = A[1, 0], A[1, 1], A[1, 2], A[1, 3]
+    a20, a21, a22, a23 = A[2, 0], A[2, 1], A[2, 2], A[2, 3]
+    a30, a31, a32, a33 = A[3, 0], A[3, 1], A[3, 2], A[3, 3]
+    k0, k1, k2, k3 = K[0], K[1], K[2], K[3]
+    b0, b1, b2, b3 = B[0], B[1], B[2], B[3]
+    for k in range(s):
+        v[k] = 0.0
+    v[s] = 1.0
+    x0, x1, x2, x3 = b0, b1, b2, b3
+    for k in range(s + 1, N):
+        v[k] = 0.0 + k0 * x0 + k1 * x1 + k2 * x2 + k3 * x3
+        y0 = 0.0 + a00 * x0 + a01 * x1 + a02 * x2 + a03 * x3
+        y1 = 0.0 + a10 * x0 + a11 * x1 + a12 * x2 + a13 * x3
+        y2 = 0.0 + a20 * x0 + a21 * x1 + a22 * x2 + a23 * x3
+        y3 = 0.0 + a30 * x0 + a31 * x1 + a32 * x2 + a33 * x3
+        x0, x1, x2, x3 = y0, y1, y2, y3
+    m0 = m1 = m2 = m3 = 0.0
+    w2 = 2.0 * w
+    for j in range(N - 1, -1, -1):
+        vj = v[j]
+        if j > last:
+            out[j] = w2 * vj
+            continue
+        bm = 0.0 + b0 * m0 + b1 * m1 + b2 * m2 + b3 * m3
+        out[j] = w2 * (vj + bm)
+        n0 = k0 * vj + a00 * m0 + a10 * m1 + a20 * m2 + a30 * m3
+        n1 = k1 * vj + a01 * m0 + a11 * m1 + a21 * m2 + a31 * m3
+        n2 = k2 * vj + a02 * m0 + a12 * m1 + a22 * m2 + a32 * m3
+        n3 = k3 * vj + a03 * m0 + a13 * m1 + a23 * m2 + a33 * m3
+        m0, m1, m2, m3 = n0, n1, n2, n3
 
 
 @njit(cache=True)
@@ -663,13 +710,8 @@ def _certify(A, B, K, w, x0, U, working, limit, tol_p, tol_s, tol_d, grad, scale
             stiff[i] = chosen[i]
     columns = np.empty((m, N))
     col_scale = np.empty(N)
-    zeros_x = np.zeros(_NX)
-    zeros_w = np.zeros(N, dtype=np.int8)
-    unit = np.zeros(N)
     for i in range(m):
-        unit[stiff[i]] = 1.0
-        _kkt_head(A, B, K, w, zeros_x, unit, zeros_w, np.inf, columns[i], col_scale, last)
-        unit[stiff[i]] = 0.0
+        _column(A, B, K, w, stiff[i], last, columns[i], col_scale)
     H = np.empty((m, m))
     rhs = np.empty(m)
     for i in range(m):
@@ -875,6 +917,50 @@ def _switch_search(
     return False, probes, best <= N, primal, stat, dual, step
 
 
+@njit(cache=True)
+def _cost(A, B, Q, S, r, x0, U):  # pragma: no cover - compiled
+    """The program's objective sum_{k=1}^{N-1} x_k^T Q x_k + x_N^T S x_N + r sum u_k^2 of the plan U, by a rollout,
+    its terms summed with Neumaier's compensated summation (the terms reach ~1e17 at N = 800 beside ones ~1)."""
+    N = U.shape[0]
+    n = _NX
+    x = x0.copy()
+    xn = np.empty(n)
+    total = 0.0
+    comp = 0.0
+    for k in range(N + 1):
+        if k >= 1:
+            W = Q if k < N else S
+            term = 0.0
+            for i in range(n):
+                t = 0.0
+                for j in range(n):
+                    t += W[i, j] * x[j]
+                term += x[i] * t
+            t = total + term
+            if abs(total) >= abs(term):
+                comp += (total - t) + term
+            else:
+                comp += (term - t) + total
+            total = t
+        if k == N:
+            break
+        term = r * U[k] * U[k]
+        t = total + term
+        if abs(total) >= abs(term):
+            comp += (total - t) + term
+        else:
+            comp += (term - t) + total
+        total = t
+        for i in range(n):
+            t = B[i] * U[k]
+            for j in range(n):
+                t += A[i, j] * x[j]
+            xn[i] = t
+        for i in range(n):
+            x[i] = xn[i]
+    return total + comp
+
+
 _COMPILED = []
 
 
@@ -889,9 +975,11 @@ def _compile() -> None:
     U, G, bb, hh, grad, scale = np.empty(2), np.empty((2, _NX)), np.empty(2), np.empty(2), np.empty(2), np.empty(2)
     tables, F = _run_tables(A, B, K, 1.0, 2), np.zeros((2, _NX))
     _lqr_rollout(A, B, K, x0, U)
+    _cost(A, B, A, A, 1.0, x0, U)
     _riccati_runs(A, B, K, A, 1.0, x0, working, 1.0, tables, F, U, G, bb, hh)
     _kkt(A, B, K, 1.0, x0, U, working, 1.0, grad, scale)
     _kkt_head(A, B, K, 1.0, x0, U, working, 1.0, grad, scale, 0)
+    _column(A, B, K, 1.0, 0, 0, grad, scale)
     _certify(A, B, K, 1.0, x0, U, working, 1.0, 1e-9, 1e-7, 1e-9, grad, scale)
     _saturated(A, B, K, 1.0, x0, 1.0, 1, 1e-9, 1e-7, 1e-9, U.copy(), working.copy(), grad, scale)
     tol = (1e-9, 1e-7, 1e-9)
@@ -977,6 +1065,7 @@ class ExactMpcQp:
         self.K = np.ascontiguousarray(np.asarray(K, dtype=float).reshape(-1))
         self.Q = np.asarray(Q, dtype=float)
         self.S = np.asarray(S, dtype=float)
+        self._Qc, self._Sc = np.ascontiguousarray(self.Q), np.ascontiguousarray(self.S)
         self.r = float(np.asarray(R, dtype=float).reshape(-1)[0])
         n = self.A.shape[0]
         if n != _NX or self.A.shape != (n, n) or self.B.shape != (n,) or self.K.shape != (n,):
@@ -1029,6 +1118,12 @@ class ExactMpcQp:
         return cls(**data, **kwargs)
 
     # -- the solve ---------------------------------------------------------------------------------------------
+
+    def cost(self, x0: np.ndarray, U: np.ndarray) -> float:
+        """The program's objective of the plan U (N,) from x0 (4,), by a rollout with compensated summation."""
+        return float(
+            _cost(self.A, self.B, self._Qc, self._Sc, self.r, np.ascontiguousarray(x0, float), np.ascontiguousarray(U))
+        )
 
     def lqr_plan(self, x0: np.ndarray) -> np.ndarray:
         """The unconstrained optimum -K Ac^k x0 (N,), N*m."""
@@ -1113,6 +1208,32 @@ class ExactMpcQp:
             res = self.kkt(x0, U_lqr, zeros)
             if self.certified(res):
                 return U_lqr, zeros, ExactMpcInfo(0, *res, False, "lqr", "certified")
+        found_any = [False]
+        chosen = None
+        for U, working, info in self._stages(x0, warm, f, found_any):
+            if info.fallback:
+                if chosen is None:
+                    return U, working, info
+                break
+            if info.dual == 0.0 and chosen is None:
+                return U, working, info  # a certificate with no wrong-signed multiplier at all: decisive
+            cost = self.cost(x0, U)
+            iterations = info.iterations
+            if chosen is None or cost < chosen[3]:
+                chosen = (U, working, info, cost)
+            found_any[0] = True
+            if info.dual == 0.0:
+                break
+        U, working, info, _ = chosen
+        return U, working, dataclasses.replace(info, iterations=iterations, status="certified, lowest cost of several")
+
+    def _stages(self, x0, warm, f, found_any):
+        """Stages 2-7 of the module docstring as a generator of (U, working, info): every certified plan in turn,
+        then (only if none was) the expensive stages, and a fallback info last if none certified. After a
+        certified plan the cheap stages (saturated, primal-dual, one-per-run, switch search) go on, so that
+        :meth:`solve` can compare it with theirs (see "Marginal certificates" in the module docstring)."""
+        N = self.horizon
+        zeros = np.zeros(N, dtype=np.int8)
         start = np.zeros(N, dtype=np.int8)
         if warm is not None and np.any(warm[1:] != 0):
             start[: N - 1] = warm[1:].astype(np.int8)
@@ -1154,61 +1275,97 @@ class ExactMpcQp:
 
         # Stage 3 (first when cold or the warm start is saturated: two certificates, no recursion): the whole
         # horizon at one bound.
+        warm_used = warm is not None and np.any(warm[1:] != 0)
         saturated_first = warm is None or not np.any(start[: N - 1] == 0)
-        last = float(self._last_row @ x0)
-        margin = 1e-6 * self.limit
-        if saturated_first and (
-            last + self.limit * self._last_gain >= self.limit - margin
-            or last - self.limit * self._last_gain <= -self.limit + margin
-        ):
-            U_sat, W_sat = np.empty(N), np.empty(N, dtype=np.int8)
-            sign, *res = _saturated(
-                self.A,
-                self.B,
-                self.K,
-                self.weight,
-                x0,
-                self.limit,
-                1 if f[0] > 0 else -1,
-                self.tol_p,
-                self.tol_s,
-                self.tol_d,
-                U_sat,
-                W_sat,
-                grad,
-                scale,
-            )
-            iterations += 1 if sign == (1 if f[0] > 0 else -1) else 2
-            if sign != 0:
-                return U_sat, W_sat, ExactMpcInfo(iterations, *res, False, "saturated", "certified")
+
+        def saturated_stage():
+            nonlocal iterations
+            last = float(self._last_row @ x0)
+            margin = 1e-6 * self.limit
+            if (
+                last + self.limit * self._last_gain >= self.limit - margin
+                or last - self.limit * self._last_gain <= -self.limit + margin
+            ):
+                U_sat, W_sat = np.empty(N), np.empty(N, dtype=np.int8)
+                sign, *res = _saturated(
+                    self.A,
+                    self.B,
+                    self.K,
+                    self.weight,
+                    x0,
+                    self.limit,
+                    1 if f[0] > 0 else -1,
+                    self.tol_p,
+                    self.tol_s,
+                    self.tol_d,
+                    U_sat,
+                    W_sat,
+                    grad,
+                    scale,
+                )
+                iterations += 1 if sign == (1 if f[0] > 0 else -1) else 2
+                if sign != 0:
+                    yield U_sat.copy(), W_sat.copy(), ExactMpcInfo(iterations, *res, False, "saturated", "certified")
+
+        if saturated_first:
+            yield from saturated_stage()
         # Stage 2: primal-dual iterations.
         working = start.copy()
         status, its, res = run(working, self.max_pdas_iterations, False)
         iterations += its
         if status == _CERTIFIED:
-            return U, working, ExactMpcInfo(iterations, *res, False, "pdas", "certified")
-        why.append(f"pdas: {_STATUS_TEXT[status]}")
+            yield U.copy(), working.copy(), ExactMpcInfo(iterations, *res, False, "pdas", "certified")
+        else:
+            why.append(f"pdas: {_STATUS_TEXT[status]}")
+        if warm_used and not found_any[0]:
+            # Stage 2b: the warm start did not certify (a push, or a warm start from an unrelated state): the cold
+            # start's stages, before going on from the warm one. Measured at N = 800 along sequences of unrelated
+            # states: without them the warm path reached DAQP (34-65 ms) where the cold one answered in < 0.6 ms.
+            cold = np.zeros(N, dtype=np.int8)
+            cold[f > self.limit] = 1
+            cold[f < -self.limit] = -1
+            if not saturated_first:
+                yield from saturated_stage()
+            if not found_any[0]:
+                working = cold.copy()
+                status_cold, its, res = run(working, self.max_pdas_iterations, False)
+                iterations += its
+                if status_cold == _CERTIFIED:
+                    yield U.copy(), working.copy(), ExactMpcInfo(iterations, *res, False, "cold pdas", "certified")
+            if not found_any[0]:
+                working = cold.copy()
+                status_cold, its, res = run(working, min(self.max_short_run_iterations, self.max_run_iterations), True)
+                iterations += its
+                if status_cold == _CERTIFIED:
+                    yield (
+                        U.copy(),
+                        working.copy(),
+                        ExactMpcInfo(iterations, *res, False, "cold one-per-run", "certified"),
+                    )
         # Stage 5a: a few one-per-run iterations (they finish most plans that are no single switch).
         working = start.copy()
         short = min(self.max_short_run_iterations, self.max_run_iterations)
         status, its, res = run(working, short, True)
         iterations += its
         if status == _CERTIFIED:
-            return U, working, ExactMpcInfo(iterations, *res, False, "one-per-run", "certified")
+            yield U.copy(), working.copy(), ExactMpcInfo(iterations, *res, False, "one-per-run", "certified")
         # Stage 4: one switch.
         first = 1 if f[0] > 0 else -1
         families = [(first, 0), (first, -first), (-first, first)]
         if np.any(start == -first):  # the start already switches: that family first
             families[0], families[1] = families[1], families[0]
-        nearest = []
+        nearest, second_run = [], []
         for sign, tail in families:
             found, its, closest = self._switch_search(x0, sign, tail)
             iterations += its
             if found is not None:
                 U_found, working_found, res = found
-                return U_found, working_found, ExactMpcInfo(iterations, *res, False, "switch", "certified")
+                yield U_found, working_found, ExactMpcInfo(iterations, *res, False, "switch", "certified")
+                continue
             if closest is not None:
                 nearest.append(closest)
+                if tail != 0:
+                    second_run.append(closest)
         why.append("switch: none certified")
         # Stage 4b: primal-dual iterations from the closest probes (a switch found, the rest of W off by a few).
         for closest in nearest:
@@ -1216,13 +1373,27 @@ class ExactMpcQp:
             status_near, its, res = run(working_near, self.max_pdas_iterations, False)
             iterations += its
             if status_near == _CERTIFIED:
-                return U, working_near, ExactMpcInfo(iterations, *res, False, "switch+pdas", "certified")
+                yield U.copy(), working_near.copy(), ExactMpcInfo(iterations, *res, False, "switch+pdas", "certified")
+        # Stage 4c: a switch, then a run at the other bound that ends before the horizon (a free tail): bisection
+        # over the run's end from the closest probes of the switch families.
+        if not found_any[0]:
+            for closest in second_run:
+                found, its = self._run_end_search(x0, closest)
+                iterations += its
+                if found is not None:
+                    yield *found[:2], ExactMpcInfo(iterations, *found[2], False, "switch+run end", "certified")
+                    if found_any[0]:
+                        continue
+                    break
+        if found_any[0]:
+            return  # the expensive stages below only when nothing has been certified
         # Stage 5b: the rest of the one-per-run iterations, from where 5a stopped.
         if status != _CYCLE:
             status, its, res = run(working, self.max_run_iterations - short, True)
             iterations += its
             if status == _CERTIFIED:
-                return U, working, ExactMpcInfo(iterations, *res, False, "one-per-run", "certified")
+                yield U.copy(), working.copy(), ExactMpcInfo(iterations, *res, False, "one-per-run", "certified")
+                return
         why.append(f"one-per-run: {_STATUS_TEXT[status]}")
         primal, stat, dual = res[:3]
         working = self._daqp_working_set(x0, f)
@@ -1231,14 +1402,15 @@ class ExactMpcQp:
             U = self.plan_for(x0, working)
             res = self.kkt(x0, U, working)
             if self.certified(res):
-                return U, working, ExactMpcInfo(iterations, *res, False, "daqp", "certified")
+                yield U, working, ExactMpcInfo(iterations, *res, False, "daqp", "certified")
+                return
             primal, stat, dual, step = res
             why.append(
                 f"daqp: not certified (primal {primal:.2g}, stationarity {stat:.2g}, dual {dual:.2g}, step {step:.2g})"
             )
         else:
             why.append("daqp: failed")
-        return None, zeros, ExactMpcInfo(iterations, primal, stat, dual, np.inf, True, "none", "; ".join(why))
+        yield None, zeros, ExactMpcInfo(iterations, primal, stat, dual, np.inf, True, "none", "; ".join(why))
 
     def _switch_search(self, x0: np.ndarray, first: int, tail: int):
         """Search over one switch: W_b holds steps < b at ``first`` * limit, frees step b, and holds the rest at
@@ -1287,6 +1459,74 @@ class ExactMpcQp:
             closest,
         )
         return ((U, working, tuple(res)) if found else None), probes, (closest if has_closest else None)
+
+    def _run_end_search(self, x0: np.ndarray, closest: np.ndarray):
+        """Bisection over the end e of the second run of a switch probe: W holds steps < b at one bound, frees b,
+        holds b < k < e at the other bound and frees k >= e (the LQR tail). Optima of this shape (measured: N = 800,
+        3 N*m, a box x1 state, and N = 400, 1 N*m) have no one-switch family, and the one-per-run stage needed
+        226-308 working sets for them. The first free tail step beyond the run's bound -> e later; a wrong
+        multiplier inside the run -> e earlier; anything else ends the search. Only a certified probe is returned.
+
+        Returns:
+            ((U, working, residuals) or None, probes).
+        """
+        N = self.horizon
+        free = np.flatnonzero(closest == 0)
+        if free.size == 0 or free[0] + 1 >= N or closest[free[0] + 1] == 0:
+            return None, 0
+        b = int(free[0])
+        second = int(closest[b + 1])
+        U, G, bb, hh = np.empty(N), np.empty((N, _NX)), np.empty(N), np.empty(N)
+        grad, scale = np.empty(N), np.empty(N)
+        working = np.empty(N, dtype=np.int8)
+        lo, hi, probes = b + 2, N - 1, 0
+        while lo <= hi:
+            e = (lo + hi) // 2
+            working[:b] = closest[:b]
+            working[b] = 0
+            working[b + 1 : e] = second
+            working[e:] = 0
+            _riccati_runs(
+                self.A,
+                self.B,
+                self.K,
+                self.Ac,
+                self.weight,
+                x0,
+                working,
+                self.limit,
+                self._tables,
+                self.F,
+                U,
+                G,
+                bb,
+                hh,
+            )
+            res = _certify(
+                self.A,
+                self.B,
+                self.K,
+                self.weight,
+                x0,
+                U,
+                working,
+                self.limit,
+                self.tol_p,
+                self.tol_s,
+                self.tol_d,
+                grad,
+                scale,
+            )
+            probes += 1
+            if self.certified(res):
+                return (U, working.copy(), res), probes
+            if second * U[e] > self.limit + self.tol_p:
+                lo = e + 1
+            elif np.any(working[b + 1 : e] * grad[b + 1 : e] > self.tol_d * scale[b + 1 : e]):
+                hi = e - 1
+            else:
+                break
+        return None, probes
 
     def condensed(self) -> tuple[np.ndarray, np.ndarray]:
         """The condensed pre-stabilised QP's data: (L (N, N), F (N, 4)) with u = F x0 + L v.
