@@ -1,11 +1,11 @@
 """The exact MPC (acrobot_drake.qp.exact) refereed in 100 digits (acrobot_drake.qp.referee), seeded.
 
-    PYTHONPATH=$PWD python analysis/exact_referee.py cases      # the N = 800, 3 N*m states of the Limits section
-    PYTHONPATH=$PWD python analysis/exact_referee.py sweep      # every answer along unrelated sequences, refereed
-    PYTHONPATH=$PWD python analysis/exact_referee.py loop25     # the 2.5 N*m closed loop: exact, reference, referee
-    PYTHONPATH=$PWD python analysis/exact_referee.py crosscheck # warm vs cold in double only, seeds 100-159, timed
+    python analysis/exact_referee.py cases      # the N = 800, 3 N*m states of the Limits section
+    python analysis/exact_referee.py sweep      # every answer along unrelated sequences, refereed
+    python analysis/exact_referee.py loop25     # the 2.5 N*m closed loop: exact, reference, referee
+    python analysis/exact_referee.py crosscheck # warm vs cold in double only, seeds 100-159, timed
 
-``cases``: the states where main's solver (before the provisional-certificate rule) returned different plans
+``cases``: the states where the earlier solver (before the provisional-certificate rule) returned different plans
 warm and cold: sequence ``seed`` of :func:`sequence`, state ``index``, solved warm along the sequence and cold.
 ``sweep``: N = 800 and 400 at 3, 1 and 10 N*m, seeds 2 and 3, every answer with a held step refereed.
 ``crosscheck``: N = 800 and 400 at 3, 1 and 10 N*m, seeds 100-159 of :func:`sequence` (composition 2), each
@@ -15,7 +15,6 @@ from this solver's by more than 1e-7 N*m, with the referee's verdict on both wor
 """
 
 import dataclasses
-import sys
 
 import mpmath
 import numpy as np
@@ -27,7 +26,7 @@ from acrobot_drake.qp.exact import ExactMpcQp
 from acrobot_drake.qp.referee import Referee
 from acrobot_drake.scenario import Scenario
 
-#: (composition, seed, index): the warm/cold disagreements of main's solver at N = 800, 3 N*m.
+#: (composition, seed, index): the warm/cold disagreements of the earlier solver at N = 800, 3 N*m.
 CASES = [(0, 2, 11), (1, 21, 8), (1, 31, 1), (1, 34, 12)]
 
 
@@ -175,5 +174,16 @@ def crosscheck(design) -> None:
 
 
 if __name__ == "__main__":
-    what = sys.argv[1] if len(sys.argv) > 1 else "cases"
-    {"cases": cases, "sweep": sweep, "loop25": loop25, "crosscheck": crosscheck}[what](design_for(Scenario()))
+    import argparse
+
+    commands = {"cases": cases, "sweep": sweep, "loop25": loop25, "crosscheck": crosscheck}
+    parser = argparse.ArgumentParser(
+        prog="python analysis/exact_referee.py",
+        description=__doc__.split("\n\n")[0],
+        epilog=__doc__.split("\n\n", 2)[2],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument(
+        "what", nargs="?", default="cases", choices=sorted(commands), help="which check (default cases)"
+    )
+    commands[parser.parse_args().what](design_for(Scenario()))
