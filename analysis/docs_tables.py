@@ -167,13 +167,9 @@ REGIONS: dict[str, Region] = {
     "scenarios_table": Region(
         "python -m acrobot_drake.scenarios_table --out {dir}/scenarios", _file("scenarios/table.md")
     ),
-    "bench_table": Region("python -m acrobot_drake.bench --no-sweep --no-peers --out {dir}/bench", _bench("main")),
-    "state_sets_table": Region(
-        "python -m acrobot_drake.bench --no-sweep --no-peers --out {dir}/bench", _bench("state_sets")
-    ),
-    "nmpc_bench_table": Region(
-        "python -m acrobot_drake.bench --no-sweep --no-peers --out {dir}/bench", _file("bench/nmpc.md")
-    ),
+    "bench_table": Region("python -m acrobot_drake.bench --no-sweep --out {dir}/bench", _bench("main")),
+    "state_sets_table": Region("python -m acrobot_drake.bench --no-sweep --out {dir}/bench", _bench("state_sets")),
+    "nmpc_bench_table": Region("python -m acrobot_drake.bench --no-sweep --out {dir}/bench", _file("bench/nmpc.md")),
     "nmpc_edge_table": Region(
         "python -m acrobot_drake.compare --controllers lqr,mpc,nmpc --x0 0.03 0 0 0 --torque-limit 3 "
         "--out {dir}/nmpc_edge",
