@@ -199,9 +199,9 @@ def test_it_balances_inside_its_region_where_clipped_lqr_falls(nmpc, model):
 
 
 def test_non_finite_memory_resets_to_a_clipped_lqr_rollout(nmpc):
-    # A plan with a NaN, or one so large that the linearisation overflows, must never reach
-    # Drake's UpdateCoefficients (it aborts the process on non-finite data): the step resets,
-    # says so, and still returns a finite input within the limit.
+    # A plan with a NaN, or one so large that its linearisation would overflow, must never reach
+    # Drake's UpdateCoefficients (it aborts the process on non-finite data): the step resets (or
+    # repairs the plan), says so, and still returns a finite input within the limit.
     x = np.array([0.01, 0.0, 0.0, 0.0])
     good = nmpc.lqr_rollout(x)
     bad_nan = RtiMemory(X=good.X.copy(), U=good.U.copy(), lam=good.lam.copy())
@@ -210,7 +210,12 @@ def test_non_finite_memory_resets_to_a_clipped_lqr_rollout(nmpc):
     for memory in (bad_nan, bad_huge):
         with np.errstate(all="ignore"):
             u, new_memory, info = nmpc.step(x, memory)
-        assert info["reset"] and info["reset_reason"]
+        if memory is bad_nan:
+            assert info["reset"] and info["reset_reason"]
+        else:
+            # Finite but absurd states are the extreme of a drifted plan: the repair re-simulates
+            # the whole plan from x (node 0's defect is ~1e198) before anything overflows.
+            assert not info["reset"] and info["repaired"] == nmpc.N
         assert np.isfinite(u) and abs(u) <= LIMIT
         assert np.all(np.isfinite(new_memory.to_vector()))
         # After the reset the retry from the clipped-LQR rollout is an ordinary certified step.

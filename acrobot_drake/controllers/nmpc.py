@@ -22,9 +22,11 @@ clipped-LQR rollout) and the counters below. The RtiNmpc object holds only const
 scratch that every step overwrites, so one diagram run from a fresh Context gives the same
 bits.
 
-**Fallback policy.** A step whose linearisation, recursion or plan is not finite, or whose QP
-answer has no KKT certificate, never reaches Drake: the RTI resets its plan to a clipped-LQR
-rollout and retries once. Such a step raises ``fallback`` and counts one reset; if the retry
+**Fallback policy.** A plan whose linear predictions drifted from the model (a defect above
+:data:`~acrobot_drake.nmpc.rti.DEFECT_LIMIT`) has its tail re-simulated before it is linearised;
+that is part of an ordinary step, not a fallback. A step whose linearisation, recursion or plan
+is not finite, or whose QP answer has no KKT certificate, never reaches Drake: the RTI resets
+its plan to a clipped-LQR rollout and retries once. Such a step raises ``fallback`` and counts one reset; if the retry
 fails too, the step applies the scenario's clipped LQR, ``clip(-K x)``.
 
 **Angles.** The measured angles are wrapped to [-pi, pi]; before each step the plan is moved

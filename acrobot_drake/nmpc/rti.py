@@ -47,9 +47,13 @@ recursions over the horizon (backward Riccati, forward condensing) are the only 
 nodes; numba compiles them when installed (``_riccati_loops``, ``_forward_loops``), otherwise
 their numpy forms run (~+0.4 ms).
 
-**Robustness.** A non-finite linearisation, recursion or plan, or a QP without certificate,
-never reaches Drake: the step resets its memory to a clipped-LQR rollout, retries once from
-there, and says so in ``info``; if the retry fails too it applies clipped LQR.
+**Robustness.** The plan's states are the previous QP's linear predictions; where one has
+drifted from the model (a defect F(X_k, U_k) - X_{k+1} above ``DEFECT_LIMIT``, seen when the
+limit is active over the whole horizon), the tail after it is re-simulated with the plan's inputs
+before the linearisation is used (:meth:`RtiNmpc._repair`; ``info["repaired"]`` nodes). A
+non-finite linearisation, recursion or plan, or a QP without certificate, never reaches Drake:
+the step resets its memory to a clipped-LQR rollout, retries once from there, and says so in
+``info``; if the retry fails too it applies clipped LQR.
 """
 
 from __future__ import annotations
@@ -65,6 +69,11 @@ from pydrake.systems.controllers import DiscreteTimeLinearQuadraticRegulator
 from acrobot_drake.nmpc.model import AcrobotModel
 
 _N_STATE = 4
+#: Largest defect |F(X_k, U_k) - X_{k+1}| (max over components, rad or rad/s) a plan's node may
+#: carry into the linearisation before the plan's tail is re-simulated (:meth:`RtiNmpc._repair`).
+#: The dynamics' nonlinearity has the scale of ~1 rad (their sines and cosines): a linearisation
+#: point farther than that from the model's own trajectory describes nothing the acrobot can do.
+DEFECT_LIMIT = 1.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -253,11 +262,12 @@ class RtiNmpc:
             the next step, and a dict: ``qp_iterations``, ``reset`` (bool), ``reset_reason``,
             ``cold_start``, ``fallback`` (clipped LQR applied), ``sqp_iterations`` (certified SQP
             iterations taken; ``qp_iterations`` sums theirs), ``n_active``, ``kkt`` residuals,
+            ``repaired`` (plan nodes re-simulated before the first iteration's linearisation),
             ``times`` (s, wall, per phase) and ``cpu_time`` (s, process time of the step).
         """
         cpu0, wall0 = time.process_time(), time.perf_counter()
         x = np.asarray(x, dtype=float)
-        info = {"cold_start": memory is None, "reset": False, "reset_reason": "", "fallback": False}
+        info = {"cold_start": memory is None, "reset": False, "reset_reason": "", "fallback": False, "repaired": 0}
         if not np.all(np.isfinite(x)):
             info.update(reset=True, reset_reason="non-finite state", fallback=True, qp_iterations=0)
             memory = RtiMemory(X=np.zeros((self.N + 1, 4)), U=np.zeros(self.N), lam=np.zeros(self.N))
@@ -317,6 +327,7 @@ class RtiNmpc:
         U = memory.U
         # --- linearise: one batched RK4 + Jacobians over the N intervals.
         F, G = self.model.rk4_step_and_jacobians(X[:-1], U, self.intervals)
+        X, F, G, repaired = self._repair(X, U, F, G)
         if not (np.all(np.isfinite(F)) and np.all(np.isfinite(G))):
             raise RtiFailure("non-finite linearisation")
         # Augmented affine model [x; 1]: At_k = [[A_k, c_k], [0, 1]], bt_k = [B_k; 0].
@@ -378,9 +389,46 @@ class RtiNmpc:
             "n_active": int(np.count_nonzero(lam)),
             "kkt": kkt,
             "polished": polished,
+            "repaired": repaired,
             "times": times,
         }
         return plan, info
+
+    def _repair(self, X, U, F, G):
+        """Re-simulates the plan's tail from its first node whose defect exceeds ``DEFECT_LIMIT``.
+
+        The plan's states are the previous QP's *linear* predictions. Far from upright (the
+        limit active over the whole horizon) those drift from the nonlinear model, the next
+        linearisation is taken at states the acrobot cannot reach, its Jacobians grow with the
+        velocities, and the following prediction drifts further: measured on a falling run
+        (docs/nmpc.md), the defects grew step by step to 3e19 and the Riccati recursion of the
+        next linearisation overflowed. The defects d_k = F(X_k, U_k) - X_{k+1} come free with the
+        linearisation; where one exceeds the limit, the nodes after it are replaced by the RK4
+        rollout of the plan's own inputs (a dynamically consistent plan, no defects), and the
+        tail is relinearised there. Near upright the defects are ~1e-4 and this costs nothing.
+
+        Returns:
+            (X, F, G, repaired): the (possibly) repaired plan states and linearisation, and the
+            number of nodes re-simulated (0 on the fast path).
+        """
+        defect = np.max(np.abs(F - X[1:]), axis=1)
+        bad = np.flatnonzero(~(defect <= DEFECT_LIMIT))
+        if bad.size == 0:
+            return X, F, G, 0
+        j = int(bad[0])
+        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(F[j]))):
+            # A corrupt memory (non-finite, or overflowing at the drift's start) is not drift:
+            # the checks after this raise, and the step resets.
+            return X, F, G, 0
+        X = X.copy()
+        X[j + 1] = F[j]
+        for k in range(j + 1, self.N):
+            X[k + 1] = self.model.rk4_step(X[k], U[k], self.intervals[k])
+        if j + 1 < self.N:
+            F, G = F.copy(), G.copy()
+            tail = slice(j + 1, self.N)
+            F[tail], G[tail] = self.model.rk4_step_and_jacobians(X[tail], U[tail], self.intervals[tail])
+        return X, F, G, self.N - j
 
     def _solve_program(self, lam_start: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
         """DAQP on the data of ``self.prog`` (as updated), warm-started from ``lam_start``."""
