@@ -30,6 +30,14 @@ def _cap_memory():
     resource.setrlimit(resource.RLIMIT_AS, (MEMORY_CAP_BYTES, MEMORY_CAP_BYTES))
 
 
+def _cap_memory_and_hear_sigint():
+    # A shell starts background jobs with SIGINT ignored, and an ignored signal stays
+    # ignored across exec (Python then installs no KeyboardInterrupt handler): restore
+    # the default so that the child hears the Ctrl-C this test sends wherever pytest runs.
+    _cap_memory()
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _tool(name: str, *args, timeout=REFUSE_WITHIN_S, env=None, **kwargs) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, "-m", f"acrobot_drake.{name}", *args],
@@ -165,7 +173,7 @@ def test_a_signal_mid_run_exits_with_one_line_and_leaves_the_earlier_result(sign
         stderr=subprocess.PIPE,
         stdin=subprocess.DEVNULL,
         text=True,
-        preexec_fn=_cap_memory,
+        preexec_fn=_cap_memory_and_hear_sigint,
     )
     try:
         line = child.stderr.readline()
