@@ -53,18 +53,10 @@ def runs(W) -> list[tuple[int, int, int]]:
 
 
 def tools(design, horizon, limit):
-    qp = ExactMpcQp(
-        Ad=design.model.Ad,
-        Bd=design.model.Bd,
-        Q=design.Q,
-        R=design.R,
-        K=design.K,
-        S=design.S,
-        torque_limit=limit,
-        horizon=horizon,
-    )
+    """The exact solver and the referee, both reading the QP from one MathematicalProgram at this limit."""
     limited = dataclasses.replace(design, torque_limit=limit)
-    return qp, Referee.from_program(MpcProblem(design=limited, horizon=horizon)), limited
+    problem = MpcProblem(design=limited, horizon=horizon)
+    return ExactMpcQp.from_program(problem), Referee.from_program(problem), limited
 
 
 def cases(design) -> None:

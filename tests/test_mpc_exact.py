@@ -6,6 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from exact_qp import make_qp, sum_v2
 
 from acrobot_drake.bench.state_sets import (
     box_states,
@@ -20,29 +21,6 @@ from acrobot_drake.qp.exact import ExactMpcQp, qp_arrays_from_program
 N = 200
 #: The project's exactness bound on |u - u_ref|, N*m.
 TOLERANCE = 1e-6
-
-
-def make_qp(design, limit, horizon=N, **kwargs):
-    return ExactMpcQp(
-        Ad=design.model.Ad,
-        Bd=design.model.Bd,
-        Q=design.Q,
-        R=design.R,
-        K=design.K,
-        S=design.S,
-        torque_limit=limit,
-        horizon=horizon,
-        **kwargs,
-    )
-
-
-def sum_v2(design, x0, U):
-    """The QP's cost less x0^T S x0, over (R + Bd^T S Bd): sum (u_k + K x_k)^2, by a plain rollout."""
-    x, total = np.array(x0, float), 0.0
-    for u in U:
-        total += (u + design.K[0] @ x) ** 2
-        x = design.model.Ad @ x + design.model.Bd[:, 0] * u
-    return total
 
 
 def test_solver_data_is_the_programs(design):

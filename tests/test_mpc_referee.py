@@ -6,24 +6,11 @@ import dataclasses
 
 import numpy as np
 import pytest
+from exact_qp import make_qp
 
 from acrobot_drake.bench.state_sets import box_states
 from acrobot_drake.qp import MpcProblem, ReferenceMpcProblem
-from acrobot_drake.qp.exact import ExactMpcQp
 from acrobot_drake.qp.referee import Referee
-
-
-def make_qp(design, limit, horizon):
-    return ExactMpcQp(
-        Ad=design.model.Ad,
-        Bd=design.model.Bd,
-        Q=design.Q,
-        R=design.R,
-        K=design.K,
-        S=design.S,
-        torque_limit=limit,
-        horizon=horizon,
-    )
 
 
 def test_referee_agrees_with_the_reference_on_a_small_case(design):
