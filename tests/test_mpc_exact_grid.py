@@ -8,11 +8,11 @@ import dataclasses
 import numpy as np
 import pytest
 from exact_qp import make_qp, sum_v2
+from numba import njit
 
 from acrobot_drake.bench.exact import grid_states
 from acrobot_drake.bench.state_sets import box_states, fallen_states
 from acrobot_drake.qp import ReferenceMpcProblem
-from acrobot_drake.qp.exact import _riccati
 
 #: The project's exactness bound on |u - u_ref|, N*m.
 TOLERANCE = 1e-6
@@ -104,6 +104,123 @@ def test_the_certificate_ignores_the_tails_rounding(design):
     U_opt, W_opt, info = qp.solve(x)
     assert qp.certified(qp.kkt(x, U_opt, W_opt))
     assert sum_v2(design, x, U) > 1e6 * sum_v2(design, x, U_opt)
+
+
+# The step-by-step recursion over every step of the horizon (what the solver did before it crossed runs of held
+# steps in one step): the reference the runs recursion is checked against.
+@njit(cache=True)
+def _riccati(A, B, K, Ac, w, x0, working, limit, top, Ps, ps, U, G, bb, hh):
+    """The plan U (N,) with the held inputs at +-limit and the free ones optimal.
+
+    Backward: the cost-to-go from step k, over v_k .. v_{N-1}, is x^T P_k x + 2 p_k^T x + const, kept in
+    Ps (N + 1, 4, 4) and ps (N + 1, 4); P = p = 0 after the last held step (there v = 0). A held step (u = c) has
+    v = c + K x and x+ = A x + B c; a free one chooses v with x+ = Ac x + B v. Only steps ``top`` .. 0 are
+    recomputed: the caller guarantees that W is unchanged beyond ``top`` since Ps[top + 1], ps[top + 1] were
+    computed (``top = N - 1`` recomputes all). Forward: the free v_k = -(G_k x_k + bb_k) / hh_k, u_k = v_k - K x_k.
+    """
+    N = working.shape[0]
+    n = 4  # the state dimension
+    last = -1
+    for k in range(N - 1, -1, -1):
+        if working[k] != 0:
+            last = k
+            break
+    if top > last:
+        for k in range(last + 1, top + 2):
+            for i in range(n):
+                ps[k, i] = 0.0
+                for j in range(n):
+                    Ps[k, i, j] = 0.0
+        top = last
+    PB = np.empty(n)
+    T = np.empty((n, n))
+    g = np.empty(n)
+    for k in range(top, -1, -1):
+        P = Ps[k + 1]
+        p = ps[k + 1]
+        Pn = Ps[k]
+        pn = ps[k]
+        for i in range(n):
+            t = 0.0
+            for j in range(n):
+                t += P[i, j] * B[j]
+            PB[i] = t
+        if working[k] != 0:
+            c = working[k] * limit
+            # P <- w K K^T + A^T P A ; p <- w c K + A^T (P B c + p)
+            for i in range(n):
+                for j in range(n):
+                    t = 0.0
+                    for m in range(n):
+                        t += P[i, m] * A[m, j]
+                    T[i, j] = t
+            for i in range(n):
+                for j in range(i, n):
+                    t = w * K[i] * K[j]
+                    for m in range(n):
+                        t += A[m, i] * T[m, j]
+                    Pn[i, j] = t
+                    Pn[j, i] = t
+            for i in range(n):
+                t = w * c * K[i]
+                for m in range(n):
+                    t += A[m, i] * (PB[m] * c + p[m])
+                pn[i] = t
+        else:
+            h = w
+            b = 0.0
+            for i in range(n):
+                h += B[i] * PB[i]
+                b += B[i] * p[i]
+            for j in range(n):
+                t = 0.0
+                for m in range(n):
+                    t += PB[m] * Ac[m, j]
+                g[j] = t
+                G[k, j] = t
+            bb[k] = b
+            hh[k] = h
+            for i in range(n):
+                for j in range(n):
+                    t = 0.0
+                    for m in range(n):
+                        t += P[i, m] * Ac[m, j]
+                    T[i, j] = t
+            for i in range(n):
+                for j in range(i, n):
+                    t = -g[i] * g[j] / h
+                    for m in range(n):
+                        t += Ac[m, i] * T[m, j]
+                    Pn[i, j] = t
+                    Pn[j, i] = t
+            for i in range(n):
+                t = -g[i] * b / h
+                for m in range(n):
+                    t += Ac[m, i] * p[m]
+                pn[i] = t
+    x = x0.copy()
+    xn = np.empty(n)
+    for k in range(N):
+        Kx = 0.0
+        for i in range(n):
+            Kx += K[i] * x[i]
+        if working[k] != 0:
+            u = working[k] * limit
+        elif k > last:
+            u = -Kx
+        else:
+            t = bb[k]
+            for i in range(n):
+                t += G[k, i] * x[i]
+            u = -t / hh[k] - Kx
+        U[k] = u
+        for i in range(n):
+            t = B[i] * u
+            for j in range(n):
+                t += A[i, j] * x[j]
+            xn[i] = t
+        for i in range(n):
+            x[i] = xn[i]
 
 
 @pytest.mark.parametrize("horizon", [25, 200, 800])
