@@ -65,6 +65,11 @@ def linear_model_to_public(A_drake: np.ndarray, B_drake: np.ndarray) -> tuple[np
     return T @ A_drake @ T.T, T @ B_drake
 
 
+def wrap_angle(angle):
+    """Angle(s) in rad, e.g. an angle innovation, wrapped into [-pi, pi] by the nearest whole number of turns."""
+    return angle - 2.0 * np.pi * np.round(angle / (2.0 * np.pi))
+
+
 def wrap_angles(x_public: np.ndarray) -> np.ndarray:
     """Wraps q1 and q2 of public state(s) into [-pi, pi] (velocities unchanged).
 

@@ -44,14 +44,8 @@ def _run(scenario, controller="swingup_lqr"):
 
 def _replay(ekf: ExtendedKalmanFilter, scenario, trajectory):
     """The filter run offline on a trajectory's logged readings and applied torques: (K, 4), (K, 4, 4)."""
-    x = np.asarray(scenario.estimator.initial_estimate, dtype=float)
-    P = initial_covariance(scenario.estimator.initial_std)
-    xs, Ps = [], []
-    for k, y in enumerate(trajectory.signals["y"]):
-        x, P = ekf.step(x, P, y, trajectory.u[k - 1] if k else 0.0, first=k == 0)
-        xs.append(x)
-        Ps.append(P)
-    return np.array(xs), np.array(Ps)
+    cfg = scenario.estimator
+    return ekf.replay(cfg.initial_estimate, initial_covariance(cfg.initial_std), trajectory.signals["y"], trajectory.u)
 
 
 @pytest.mark.parametrize("delay_steps", [0, 1], ids=["current-estimate", "predictor"])

@@ -52,15 +52,9 @@ import dataclasses
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from acrobot_drake.loop.estimator import C_ANGLES, check_noise_model
 from acrobot_drake.nmpc.model import AcrobotModel
-from acrobot_drake.state import ANGLE_INDICES, wrap_angles
-
-#: The measurement matrix (2, 4): the encoders read q1 and q2 of [q1, q1dot, q2, q2dot].
-C_ANGLES: np.ndarray = np.eye(4)[list(ANGLE_INDICES)]
-
-
-def _wrap(angle: np.ndarray) -> np.ndarray:
-    return angle - 2.0 * np.pi * np.round(angle / (2.0 * np.pi))
+from acrobot_drake.state import wrap_angle, wrap_angles
 
 
 @dataclasses.dataclass(frozen=True)
@@ -99,14 +93,7 @@ class ExtendedKalmanFilter:
         Raises:
             ValueError: a bad size or value.
         """
-        w = np.asarray(process_noise_std, dtype=float)
-        v = np.asarray(measurement_noise_std, dtype=float)
-        if w.shape != (4,) or v.shape != (2,) or not np.all(w >= 0) or not np.all(v > 0):
-            raise ValueError(
-                f"process_noise_std must be 4 values >= 0 and measurement_noise_std 2 values > 0, got {w}, {v}"
-            )
-        if delay_steps not in (0, 1):
-            raise ValueError(f"delay_steps must be 0 or 1, got {delay_steps!r}")
+        w, v = check_noise_model(process_noise_std, measurement_noise_std, delay_steps)
         if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
             raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
         if not (np.isfinite(dt) and dt > 0):
@@ -143,7 +130,7 @@ class ExtendedKalmanFilter:
     def correct(self, x: np.ndarray, P: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The posterior (x̂ (4,), P (4, 4)) of a prior (x, P) and a reading y (2,), rad."""
         L = self.gain(P)
-        x_post = x + L @ _wrap(np.asarray(y, dtype=float) - C_ANGLES @ x)
+        x_post = x + L @ wrap_angle(np.asarray(y, dtype=float) - C_ANGLES @ x)
         I_LC = np.eye(4) - L @ C_ANGLES
         P_post = I_LC @ P @ I_LC.T + L @ self.V @ L.T
         return x_post, 0.5 * (P_post + P_post.T)
@@ -175,6 +162,29 @@ class ExtendedKalmanFilter:
             x, P = self.correct(x, P, y)
             x, P = self.predict(x, P, u_previous)
         return wrap_angles(x), P
+
+    @classmethod
+    def for_scenario(cls, scenario) -> "ExtendedKalmanFilter":
+        """The filter a scenario's loop runs: its dt, its ``estimator`` noise model and substeps, its sensors' delay."""
+        cfg = scenario.estimator
+        return cls.make(
+            dt=scenario.dt,
+            process_noise_std=np.asarray(cfg.process_noise_std, dtype=float),
+            measurement_noise_std=np.asarray(cfg.measurement_noise_std, dtype=float),
+            delay_steps=scenario.sensors.delay_steps,
+            substeps=cfg.substeps,
+        )
+
+    def replay(self, x0, P0, readings, u) -> tuple[np.ndarray, np.ndarray]:
+        """The filter run offline from (x0 (4,), P0 (4, 4)) over logged readings (K, 2) and the applied torques
+        u (K,) (u[k] on [t_k, t_k+1)), as the Drake system runs it: the estimates (K, 4) and covariances (K, 4, 4)."""
+        x, P = np.asarray(x0, dtype=float), np.asarray(P0, dtype=float)
+        xs, Ps = [], []
+        for k, y in enumerate(readings):
+            x, P = self.step(x, P, y, u[k - 1] if k else 0.0, first=k == 0)
+            xs.append(x)
+            Ps.append(P)
+        return np.array(xs), np.array(Ps)
 
 
 def initial_covariance(initial_std) -> np.ndarray:

@@ -50,7 +50,7 @@ from acrobot_drake.checks import ScenarioError, check_bool, check_choice, check_
 from acrobot_drake.linearization import LinearModel
 from acrobot_drake.loop.bus import LoopBus, LoopFeature, Signal
 from acrobot_drake.loop.sensors import AngleEncoders, SensorConfig, noise_samples
-from acrobot_drake.state import ANGLE_INDICES, wrap_angles
+from acrobot_drake.state import ANGLE_INDICES, wrap_angle, wrap_angles
 
 
 #: The measurement matrix (2, 4): the encoders read q1 and q2 of [q1, q1dot, q2, q2dot].
@@ -96,10 +96,6 @@ C_ANGLES: np.ndarray = np.eye(4)[list(ANGLE_INDICES)]
 #: The estimator kinds: the steady-state filter designed at the upright, and the
 #: extended Kalman filter on the nonlinear model (:mod:`acrobot_drake.loop.ekf`).
 ESTIMATOR_KINDS: tuple[str, ...] = ("steady_state", "ekf")
-
-
-def _wrap(angle: np.ndarray) -> np.ndarray:
-    return angle - 2.0 * np.pi * np.round(angle / (2.0 * np.pi))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -169,9 +165,9 @@ class KalmanDesign:
             return wrap_angles(memory)
         if self.delay_steps == 0:
             prior = self.Ad @ memory + self.Bd[:, 0] * u_previous
-            estimate = prior + self.L @ _wrap(y - self.C @ prior)
+            estimate = prior + self.L @ wrap_angle(y - self.C @ prior)
         else:
-            corrected = memory + self.L @ _wrap(y - self.C @ memory)
+            corrected = memory + self.L @ wrap_angle(y - self.C @ memory)
             estimate = self.Ad @ corrected + self.Bd[:, 0] * u_previous
         return wrap_angles(estimate)
 
@@ -184,6 +180,24 @@ class KalmanDesign:
         if self.delay_steps == 0:
             return np.linalg.solve(self.Ad, x0)
         return x0
+
+
+def check_noise_model(process_noise_std, measurement_noise_std, delay_steps) -> tuple[np.ndarray, np.ndarray]:
+    """Both filters' noise model as arrays: process noise std (4,) >= 0 (rad, rad/s), encoder noise std (2,) > 0
+    (rad), readings 0 or 1 period late.
+
+    Raises:
+        ValueError: a bad size or value.
+    """
+    w = np.asarray(process_noise_std, dtype=float)
+    v = np.asarray(measurement_noise_std, dtype=float)
+    if w.shape != (4,) or v.shape != (2,) or not np.all(w >= 0) or not np.all(v > 0):
+        raise ValueError(
+            f"process_noise_std must be 4 values >= 0 and measurement_noise_std 2 values > 0, got {w}, {v}"
+        )
+    if delay_steps not in (0, 1):
+        raise ValueError(f"delay_steps must be 0 or 1, got {delay_steps!r}")
+    return w, v
 
 
 def design_kalman(
@@ -200,14 +214,7 @@ def design_kalman(
     Raises:
         ValueError: a bad size or value, or no stabilising DARE solution.
     """
-    w = np.asarray(process_noise_std, dtype=float)
-    v = np.asarray(measurement_noise_std, dtype=float)
-    if w.shape != (4,) or v.shape != (2,) or not np.all(w >= 0) or not np.all(v > 0):
-        raise ValueError(
-            f"process_noise_std must be 4 values >= 0 and measurement_noise_std 2 values > 0, got {w}, {v}"
-        )
-    if delay_steps not in (0, 1):
-        raise ValueError(f"delay_steps must be 0 or 1, got {delay_steps!r}")
+    w, v = check_noise_model(process_noise_std, measurement_noise_std, delay_steps)
     Ad, Bd, C = model.Ad, model.Bd, C_ANGLES
     W, V = np.diag(w**2), np.diag(v**2)
     # Drake's filter design requires (Ad^T, W) detectable (its check ends the
@@ -363,17 +370,10 @@ class OutputFeedback(LoopFeature):
         if cfg.kind == "ekf":
             from acrobot_drake.loop.ekf import ExtendedKalmanFilter, ExtendedKalmanFilterSystem
 
-            ekf = ExtendedKalmanFilter.make(
-                dt=bus.dt,
-                process_noise_std=np.asarray(cfg.process_noise_std, dtype=float),
-                measurement_noise_std=np.asarray(cfg.measurement_noise_std, dtype=float),
-                delay_steps=sensors.delay_steps,
-                substeps=cfg.substeps,
-            )
             estimator = bus.add(
                 "kalman_filter",
                 ExtendedKalmanFilterSystem(
-                    ekf=ekf,
+                    ekf=ExtendedKalmanFilter.for_scenario(scenario),
                     initial_estimate=np.asarray(cfg.initial_estimate, dtype=float),
                     initial_std=np.asarray(cfg.initial_std, dtype=float),
                 ),

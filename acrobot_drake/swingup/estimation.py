@@ -66,20 +66,9 @@ def replay_steady_state(scenario, trajectory) -> np.ndarray:
 def replay_ekf(scenario, trajectory) -> tuple[np.ndarray, np.ndarray]:
     """The EKF's estimates (K, 4) and covariances (K, 4, 4) replayed from a run's logs."""
     cfg = scenario.estimator
-    ekf = ExtendedKalmanFilter.make(
-        dt=scenario.dt,
-        process_noise_std=np.asarray(cfg.process_noise_std),
-        measurement_noise_std=np.asarray(cfg.measurement_noise_std),
-        delay_steps=scenario.sensors.delay_steps,
-        substeps=cfg.substeps,
+    return ExtendedKalmanFilter.for_scenario(scenario).replay(
+        cfg.initial_estimate, initial_covariance(cfg.initial_std), trajectory.signals["y"], trajectory.u
     )
-    x, P = np.asarray(cfg.initial_estimate, dtype=float), initial_covariance(cfg.initial_std)
-    xs, Ps = [], []
-    for k, y in enumerate(trajectory.signals["y"]):
-        x, P = ekf.step(x, P, y, trajectory.u[k - 1] if k else 0.0, first=k == 0)
-        xs.append(x)
-        Ps.append(P)
-    return np.array(xs), np.array(Ps)
 
 
 def table(label: str, e: np.ndarray, mode: np.ndarray | None) -> None:
