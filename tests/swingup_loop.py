@@ -9,7 +9,7 @@ LQR, back to swing-up only beyond exit_factor * rho; the mode is its logged sign
 
 (the user's command is ``python -m acrobot_drake.swingup.montecarlo``)
 
-runs ``--starts`` seeded perturbed starts (``acrobot_drake.swingup.search.perturbed_starts``)
+runs ``--starts`` seeded perturbed starts (``acrobot_drake.swingup.starts.perturbed_starts``)
 plus the exact hanging state at 5 N*m with the shipped gains, and prints, per run, the
 swing-up time (first entry into the certified set), peak |u| and whether it ended balanced
 (``acrobot_drake.results.metrics.balanced``). ``python -m acrobot_drake.swingup.montecarlo``
@@ -32,7 +32,28 @@ from acrobot_drake.results.metrics import balanced
 from acrobot_drake.roa import certify
 from acrobot_drake.scenario import load_scenario, merge_yaml
 from acrobot_drake.swingup import SwingUpGains
-from acrobot_drake.swingup.search import SHIPPED_GAINS, STARTS_SEED, HandOff, perturbed_starts
+from acrobot_drake.swingup.law import SHIPPED_GAINS
+from acrobot_drake.swingup.starts import STARTS_SEED, perturbed_starts
+
+
+class HandOff:
+    """The hand-off's clipped LQR and certified set, as plain arrays (an independent check of the controller's).
+
+    Attributes:
+        K: (4,) LQR gain, public order (u = -K x, N*m per unit state). P: (4, 4), rho: the certified set
+            {x^T P x <= rho}. torque_limit: N*m.
+    """
+
+    def __init__(self, *, K, P, rho: float, torque_limit: float):
+        self.K, self.P = np.asarray(K, dtype=float), np.asarray(P, dtype=float)
+        self.rho, self.torque_limit = float(rho), float(torque_limit)
+
+    def level(self, x: np.ndarray) -> float:
+        """x^T P x at a public state (4,), angles wrapped."""
+        x = np.array(x, dtype=float)
+        for i in (0, 2):
+            x[i] -= 2.0 * np.pi * round(x[i] / (2.0 * np.pi))
+        return float(x @ self.P @ x)
 
 
 def modes_of(trajectory, handoff: HandOff | None = None) -> np.ndarray:

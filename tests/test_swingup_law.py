@@ -16,7 +16,7 @@ from acrobot_drake.plant import make_plant, set_public_state
 from acrobot_drake.state import to_public, wrap_angles
 from acrobot_drake.swingup import SpongSwingUp, SwingUpGains, model_from_urdf
 from acrobot_drake.swingup.law import SwingUpPolicy, TopEnergyAdapter
-from acrobot_drake.swingup.search import perturbed_starts
+from acrobot_drake.swingup.starts import perturbed_starts
 
 LIMIT = 5.0  # N*m
 

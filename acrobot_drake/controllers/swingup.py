@@ -79,8 +79,16 @@ from acrobot_drake.controllers.base import ControllerKind, DiscreteController, S
 from acrobot_drake.controllers.mpc import MpcConfig
 from acrobot_drake.design import Design
 from acrobot_drake.qp import ExactMpcQp, make_mpc_problem
-from acrobot_drake.swingup.law import ADAPTER_MEMORY_SIZE, SpongSwingUp, SwingUpGains, SwingUpPolicy, TopEnergyAdapter
-from acrobot_drake.swingup.search import SHIPPED_ADAPTER, SHIPPED_CAPTURE_FACTOR, SHIPPED_GAINS
+from acrobot_drake.swingup.law import (
+    ADAPTER_MEMORY_SIZE,
+    SHIPPED_ADAPTER,
+    SHIPPED_CAPTURE_FACTOR,
+    SHIPPED_GAINS,
+    SpongSwingUp,
+    SwingUpGains,
+    SwingUpPolicy,
+    TopEnergyAdapter,
+)
 
 #: Balancing controllers the swing-up hands off to (each with a set proven invariant for it).
 TARGETS: tuple[str, ...] = ("lqr", "mpc")

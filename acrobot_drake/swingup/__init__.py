@@ -4,8 +4,7 @@
 - :mod:`acrobot_drake.swingup.law`: the swing-up law ``SpongSwingUp(model, gains).torque(x, energy_offset)``,
   its energy adaptation ``TopEnergyAdapter.step(memory, x)`` and the swing-up mode's policy
   ``SwingUpPolicy.step(x, memory) -> (u, memory, captured)`` (law, adaptation, capture).
-- :mod:`acrobot_drake.swingup.search`: a plain RK4 simulation of swing-up + hand-off to
-  clipped LQR inside the certified set, and the gain search (``python -m acrobot_drake.swingup.search``).
+- :mod:`acrobot_drake.swingup.starts`: the seeded perturbed hanging starts of every report.
 - :mod:`acrobot_drake.swingup.montecarlo`: seeded starts through the project's loop.
 - :mod:`acrobot_drake.swingup.gainmap`: the gain map's table and figure from a sweep's rows.
 """

@@ -233,3 +233,22 @@ class SwingUpPolicy:
         if float(x @ self.P @ x) <= self.capture_factor * self.rho:
             return float(np.clip(-np.asarray(self.K, dtype=float) @ x, -limit, limit)), memory, True
         return self.law.torque(x, energy_offset=float(memory[0])), memory, False
+
+
+#: The shipped gains at 5 N*m. k_e, k_s, a_max, k_p and k_d come from an earlier seeded random search; the
+#: gain map (``python -m acrobot_drake.swingup.gainmap``, docs/swingup.md) measures them against their
+#: neighbours through the project's loop. k_top and n were chosen by the Monte Carlo comparison in docs/swingup.md.
+SHIPPED_GAINS = SwingUpGains(
+    energy_gain=1.14,
+    energy_sine_gain=15.0,
+    energy_sine_limit=math.inf,
+    kp=3.77,
+    kd=8.64,
+    top_kp=50.0,
+    top_power=16.0,
+    torque_limit=5.0,
+)
+#: The shipped capture: below 30 x the certified level (not proven; it steers into the set).
+SHIPPED_CAPTURE_FACTOR = 30.0
+#: The shipped energy adaptation (TopEnergyAdapter's fields but the model).
+SHIPPED_ADAPTER = {"gain": 0.5, "energy_gate": 1.5, "q2_gate": 0.1, "limit": 5.0}

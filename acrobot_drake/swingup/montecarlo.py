@@ -4,7 +4,7 @@ For every controller instance of the scenario (default: the shipped ``swing-up``
 ``swingup_lqr`` and ``swingup_mpc``), builds its closed-loop diagram once
 (:func:`acrobot_drake.loop.build`) and runs it from a fresh Context for each of
 ``--starts`` starts x0 = [pi, 0, 0, 0] + N(0, std^2) per coordinate
-(:func:`acrobot_drake.swingup.search.perturbed_starts`, seeded by ``--seed``), run i
+(:func:`acrobot_drake.swingup.starts.perturbed_starts`, seeded by ``--seed``), run i
 with the scenario's noise seed + i (so with encoders every start meets its own noise).
 It prints, per instance, the share of starts balanced at the end of the run
 (:func:`acrobot_drake.results.metrics.balanced`: |q1|, |q2| <= 0.1 rad over the
@@ -129,14 +129,14 @@ def build_parser():
     )
     add_scenario_arguments(parser)
     parser.add_argument("--starts", type=int, default=100, help="perturbed starts per controller (default 100)")
-    parser.add_argument("--seed", type=int, default=None, help="seed of the starts (default: search.STARTS_SEED)")
+    parser.add_argument("--seed", type=int, default=None, help="seed of the starts (default: 2026, starts.STARTS_SEED)")
     parser.add_argument("--std", type=float, default=None, help="perturbation std, rad and rad/s (default 0.05)")
     parser.add_argument("--verbose", action="store_true", help="one line per start")
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    from acrobot_drake.swingup.search import PERTURBATION_STD, STARTS_SEED, perturbed_starts
+    from acrobot_drake.swingup.starts import PERTURBATION_STD, STARTS_SEED, perturbed_starts
 
     prog = "python -m acrobot_drake.swingup.montecarlo"
     args = build_parser().parse_args(argv)
