@@ -83,9 +83,9 @@ def test_warm_equals_cold_at_the_corners(design, horizon, limit):
 
 def test_the_certificate_ignores_the_tails_rounding(design):
     # N = 400, 1 N*m, a box x3 state whose optimum is the LQR plan (cost ~1e-10 in sum v^2). The plan of the
-    # working set below (15 steps at -1, 40 at +1, 181 at -1, then the free LQR tail; main's solver returned it
+    # working set below (15 steps at -1, 40 at +1, 181 at -1, then the free LQR tail; the earlier solver returned it
     # warm-started, certified) costs ~1e2 and has 40 held steps with wrong-signed multipliers (|grad| 17-130).
-    # The plain adjoint test passes it (dual 2e-10 relative, under main's tolerance 1e-9) because it carries the
+    # The plain adjoint test passes it (dual 2e-10 relative, under the earlier tolerance 1e-9) because it carries the
     # tail's rounding back through A^T over 163 steps into its scale; the certificate, which takes the tail's
     # adjoint as zero (the optimum's), must reject it.
     from acrobot_drake.qp.exact import _kkt
@@ -99,7 +99,7 @@ def test_the_certificate_ignores_the_tails_rounding(design):
     U = qp.plan_for(x, working)
     grad, scale = np.empty(horizon), np.empty(horizon)
     primal, stat, dual = _kkt(qp.A, qp.B, qp.K, qp.weight, x, U, working, limit, grad, scale)
-    assert primal <= qp.tol_p and stat <= qp.tol_s and dual <= 1e-9  # fooled, at main's dual tolerance 1e-9
+    assert primal <= qp.tol_p and stat <= qp.tol_s and dual <= 1e-9  # fooled, at the earlier dual tolerance 1e-9
     assert not qp.certified(qp.kkt(x, U, working))
     U_opt, W_opt, info = qp.solve(x)
     assert qp.certified(qp.kkt(x, U_opt, W_opt))

@@ -41,7 +41,7 @@ def test_referee_agrees_with_the_reference_on_a_small_case(design):
     assert mixed >= 3
 
 
-#: N = 800, 3 N*m box states where main's solver returned a wrong plan, certified in double: a spurious run of
+#: N = 800, 3 N*m box states where the earlier solver returned a wrong plan, certified in double: a spurious run of
 #: 15 steps at the opposite bound near step 250 (found by warm/cold cross-checks along sequences of unrelated
 #: states, seeds 2 and 31; the referee finds that plan's multiplier at the run's first step of the wrong sign,
 #: -3.9e13 / -3.5e13, and its cost 2.9% / 2.3% above the optimum's).

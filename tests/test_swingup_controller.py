@@ -63,6 +63,48 @@ def test_one_built_diagram_rerun_from_fresh_contexts_gives_identical_logs():
             np.testing.assert_array_equal(first.signals[name], second.signals[name], err_msg=name)
 
 
+def test_nmpc_capture_is_the_rti_step_warm_from_its_context_and_cold_at_each_entry():
+    # From a state at 10 rho (inside the capture's 100 rho, outside the hand-off set), the swing-up mode runs the
+    # NMPC capture. Recomputed independently with the RTI core (the nmpc kind's defaults) from the logged states:
+    # cold at the first step, then warm from the previous step's plan, until the hand-off. Same inputs, same
+    # arithmetic: the torques must be equal bit for bit. Then a run from elsewhere and a rerun: identical logs
+    # (the plan lives in the Context).
+    from acrobot_drake.controllers.nmpc import NmpcConfig, make_rti, on_branch_of
+    from acrobot_drake.state import wrap_angles
+
+    scenario = load_scenario("swing-up")
+    certificate = certify(scenario)
+    x0 = [float(v) for v in boundary_samples(certificate, 1, seed=0, scale=10.0)[0]]
+    scenario = merge_yaml(scenario, f"{{duration: 0.6, x0: {x0}, controllers: [swingup_lqr]}}")
+    scenario, design, controllers = prepare(scenario)
+    built = build(scenario=scenario, controller=controllers["swingup_lqr"])
+    trajectory = run(built)
+    mode = trajectory.signals["mode"]
+    handed = int(np.argmax(mode == 1.0))
+    assert mode[0] == 0.0 and handed > 10  # captured for some steps, then handed off (measured: 39; not vacuous)
+    assert not trajectory.signals["fallback"].any()
+    rti = make_rti(NmpcConfig(), design=design, dt=scenario.dt)
+    memory = None
+    for k in range(handed):
+        x = wrap_angles(trajectory.x[k])
+        assert certificate.level(x) <= 100.0 * certificate.rho  # in the capture's set
+        u, memory, info = rti.step(x, on_branch_of(memory, x))
+        assert not info["fallback"]
+        assert trajectory.u[k] == u, k
+    elsewhere = run(built, x0=[float(v) for v in boundary_samples(certificate, 1, seed=3, scale=3.0)[0]])
+    again = run(built)
+    assert not np.array_equal(elsewhere.u, trajectory.u)
+    np.testing.assert_array_equal(again.u, trajectory.u)
+    np.testing.assert_array_equal(again.x, trajectory.x)
+    np.testing.assert_array_equal(again.signals["mode"], mode)
+
+
+def test_capture_choice_is_checked_naming_the_field():
+    scenario = load_scenario("swing-up")
+    with pytest.raises(ScenarioError, match=r"controller_configs\.swingup_lqr\.capture.*'mpc'"):
+        validate(merge_yaml(scenario, "{controller_configs: {swingup_lqr: !SwingUpConfig {capture: mpc}}}"))
+
+
 def test_exit_rule_hands_back_to_swing_up_only_beyond_its_factor():
     # From inside the set (balance mode from step 0), a 1 N*m, 0.1 s push on link 1 at 0.5 s throws the state out
     # of the set: the mode must stay balance while x'Sx <= 4 rho (the hysteresis; measured: up to 3.6 rho) and

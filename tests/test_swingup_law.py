@@ -186,9 +186,9 @@ def _load_script():
     return module
 
 
-#: A perturbed start (perturbed_starts(20)[START]) that the shipped gains swing up in 6.91 s in the project's loop,
+#: A perturbed start (perturbed_starts(20)[START]) that the shipped law swings up in 8.65 s in the project's loop,
 #: and a duration that covers its entry plus a few seconds of balance (keeps the test short).
-START, DURATION = 1, 12.0
+START, DURATION = 4, 13.0
 
 
 @pytest.fixture(scope="module")
@@ -227,8 +227,8 @@ def test_torque_never_exceeds_the_limit_and_energy_follows_the_power(swing_up_ru
 
 
 #: A start (perturbed_starts(20)[18], seed 2026) and a duration for the model-error case: link 2 10% heavier than
-#: the law's model. The shipped law hands off at 8.30 s here (measured); the law without the top stiffness, the
-#: energy adaptation and the capture (main's law) had balanced 1 of 50 such starts.
+#: the law's model. The shipped law hands off at 7.47 s here (measured); the law without the top stiffness, the
+#: energy adaptation and the capture (the earlier law) had balanced 1 of 50 such starts.
 MODEL_ERROR, ME_START, ME_DURATION = "{model_error: {mass_scale: [1.0, 1.1]}}", 18, 14.0
 
 
@@ -246,7 +246,7 @@ def test_model_error_case_hands_off_inside_the_set_and_balances():
     assert np.abs(trajectory.u).max() <= LIMIT
     # Balanced: the upright is an equilibrium of the heavier plant too, so the LQR converges to it (measured 8e-6).
     assert np.abs(wrap_angles(trajectory.x_final)).max() < 1e-3
-    # The same start and plant with main's law (k_p everywhere, no adaptation, no capture) never hands off.
+    # The same start and plant with the earlier law (k_p everywhere, no adaptation, no capture) never hands off.
     _, _, _, old = script.run(
         x0,
         duration=ME_DURATION,

@@ -90,6 +90,23 @@ class NmpcConfig:
     delay_compensation: bool = False
 
 
+def make_rti(config: NmpcConfig, *, design: Design, dt: float, model: AcrobotModel | None = None) -> RtiNmpc:
+    """The RTI core of a config on a scenario's design: its Q, R (times ``r_scale``) and torque limit
+    (``UNLIMITED_BOUND`` for none), control period dt (s), the model (default: from the URDF plant)."""
+    limit = design.torque_limit if math.isfinite(design.torque_limit) else UNLIMITED_BOUND
+    return RtiNmpc(
+        model=model if model is not None else AcrobotModel.from_plant(),
+        Q=design.Q,
+        R=config.r_scale * float(design.R[0, 0]),
+        torque_limit=limit,
+        dt=dt,
+        h=config.h,
+        horizon=config.horizon,
+        terminal_scale=config.terminal_scale,
+        sqp_iterations=config.sqp_iterations,
+    )
+
+
 class NmpcController(DiscreteController):
     """The RTI NMPC; applies the first input of each SQP iteration's plan.
 
@@ -113,18 +130,7 @@ class NmpcController(DiscreteController):
         super().__init__(dt=dt)
         self._design = design
         self._delay_compensation = bool(config.delay_compensation)
-        limit = design.torque_limit if math.isfinite(design.torque_limit) else UNLIMITED_BOUND
-        self._rti = RtiNmpc(
-            model=model if model is not None else AcrobotModel.from_plant(),
-            Q=design.Q,
-            R=config.r_scale * float(design.R[0, 0]),
-            torque_limit=limit,
-            dt=dt,
-            h=config.h,
-            horizon=config.horizon,
-            terminal_scale=config.terminal_scale,
-            sqp_iterations=config.sqp_iterations,
-        )
+        self._rti = make_rti(config, design=design, dt=dt, model=model)
         N = self._rti.N
         self._memory_index = self.DeclareDiscreteState((N + 1) * 4 + 2 * N)
         self._started_index = self.DeclareDiscreteState(1)

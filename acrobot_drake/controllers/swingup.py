@@ -10,8 +10,10 @@ At every sample t_k, with x_k the (wrapped) public state it receives and mode_k 
             law (:class:`acrobot_drake.swingup.SpongSwingUp`, energy shaping with collocated PFL on
             the URDF's parameters, the config's gains, clipped to the scenario's torque limit) with
             its energy target adapted from observed passes near the upright, or, while
-            x_k^T S x_k <= capture_factor * rho, the clipped LQR (the capture: uncertified, it only
-            steers toward the hand-off set and is not the hand-off)
+            x_k^T S x_k <= capture_factor * rho, the capture (``capture: nmpc``, the default: the RTI
+            NMPC of the ``nmpc`` kind's defaults, its plan kept in this system's Context and started
+            cold at each entry into the capture's set; ``capture: lqr``: the clipped LQR). The capture
+            is uncertified: it only steers toward the hand-off set and is not the hand-off
     mode 1: u = the target's law (``lqr``: clip(-K x); ``mpc``: the MPC QP's first input)
 
 The mode is discrete state, held and logged as the signal ``mode`` (CSV column ``mode``):
@@ -77,11 +79,14 @@ import numpy as np
 from acrobot_drake.checks import ScenarioError, check_choice, check_positive
 from acrobot_drake.controllers.base import ControllerKind, DiscreteController, Step
 from acrobot_drake.controllers.mpc import MpcConfig
+from acrobot_drake.controllers.nmpc import NmpcConfig, make_rti, on_branch_of
 from acrobot_drake.design import Design
+from acrobot_drake.nmpc.rti import RtiMemory, RtiNmpc
 from acrobot_drake.qp import ExactMpcQp, make_mpc_problem
 from acrobot_drake.swingup.law import (
     ADAPTER_MEMORY_SIZE,
     SHIPPED_ADAPTER,
+    SHIPPED_CAPTURE,
     SHIPPED_CAPTURE_FACTOR,
     SHIPPED_GAINS,
     SpongSwingUp,
@@ -92,6 +97,8 @@ from acrobot_drake.swingup.law import (
 
 #: Balancing controllers the swing-up hands off to (each with a set proven invariant for it).
 TARGETS: tuple[str, ...] = ("lqr", "mpc")
+#: The laws the capture can run (SwingUpConfig.capture).
+CAPTURES: tuple[str, ...] = ("nmpc", "lqr")
 #: Modes, the values of the logged ``mode`` signal.
 SWING_UP, BALANCE = 0.0, 1.0
 
@@ -109,9 +116,12 @@ class SwingUpConfig:
         kd: PFL damping, 1/s (desired q2ddot per rad/s of q2dot).
         top_kp: PFL stiffness at the upright, 1/s^2 (kp + (top_kp - kp) ((1 + cos q1) / 2)^top_power).
         top_power: how close to the upright top_kp applies (dimensionless, > 0).
-        capture_factor: the swing-up law runs the clipped LQR once x^T S x <= capture_factor * rho
-            (dimensionless, >= 1; 1: no capture): it steers a near pass into the hand-off set, not proven,
-            and is not the hand-off (:class:`acrobot_drake.swingup.law.SwingUpPolicy`).
+        capture: the law run once x^T S x <= capture_factor * rho: ``nmpc`` (the RTI NMPC with the
+            ``nmpc`` kind's defaults, on the URDF model; a failed QP applies the clipped LQR and is logged
+            as a fallback) or ``lqr`` (the clipped LQR). It steers a near pass into the hand-off set, is
+            not proven, and is not the hand-off (:class:`acrobot_drake.swingup.law.SwingUpPolicy`).
+        capture_factor: the capture's set is {x^T S x <= capture_factor * rho} (dimensionless, >= 1;
+            1: no capture).
         adapt_gain: the energy target's adaptation per observed pass near the upright (dimensionless;
             0: none; :class:`acrobot_drake.swingup.law.TopEnergyAdapter`).
         adapt_energy_gate: J, adapt_q2_gate: rad: passes count only with |E~| and |q2| below these.
@@ -129,6 +139,7 @@ class SwingUpConfig:
     kd: float = SHIPPED_GAINS.kd
     top_kp: float = SHIPPED_GAINS.top_kp
     top_power: float = SHIPPED_GAINS.top_power
+    capture: str = SHIPPED_CAPTURE
     capture_factor: float = SHIPPED_CAPTURE_FACTOR
     adapt_gain: float = SHIPPED_ADAPTER["gain"]
     adapt_energy_gate: float = SHIPPED_ADAPTER["energy_gate"]
@@ -167,22 +178,33 @@ class SwingUpController(DiscreteController):
     Ports as every :class:`~acrobot_drake.controllers.base.DiscreteController`, plus the output
     ``mode`` (1): 0 swing-up, 1 balance, of the last update.
     State besides the held outputs: the mode (1), the energy adapter's memory (4, updated at every sample,
-    :class:`~acrobot_drake.swingup.law.TopEnergyAdapter`), and for ``mpc`` the working set of the last
-    solve (N,), signs in {-1, 0, +1}.
+    :class:`~acrobot_drake.swingup.law.TopEnergyAdapter`), for ``mpc`` the working set of the last
+    solve (N,), signs in {-1, 0, +1}, and for the NMPC capture its RTI memory ((N + 1) * 4 + 2 N: plan
+    and multipliers) and a flag (1: 1 while the capture runs, 0 otherwise, so each entry starts cold).
     """
 
     logged_outputs = (("mode", ("mode",)),)
 
     def __init__(
-        self, *, design: Design, dt: float, policy: SwingUpPolicy, P, rho: float, target: str, exit_factor: float
+        self,
+        *,
+        design: Design,
+        dt: float,
+        policy: SwingUpPolicy,
+        P,
+        rho: float,
+        target: str,
+        exit_factor: float,
+        capture_rti: RtiNmpc | None = None,
     ):
         """
         Args:
             design: the scenario's linear model, DLQR and torque limit (the target's law).
             dt: control period, s.
-            policy: the swing-up mode's law, adaptation and capture (its torque limit is the scenario's).
+            policy: the swing-up mode's law, adaptation and capture set (its torque limit is the scenario's).
             P: (4, 4) the hand-off set's form (S). rho: its level.
             target: ``lqr`` or ``mpc``. exit_factor: as :class:`SwingUpConfig`.
+            capture_rti: the RTI NMPC that captures (None: the policy's clipped LQR captures).
         """
         super().__init__(dt=dt)
         if target not in TARGETS:
@@ -192,6 +214,11 @@ class SwingUpController(DiscreteController):
         self._mode_index = self.DeclareDiscreteState(1)
         self._adapter_index = self.DeclareDiscreteState(ADAPTER_MEMORY_SIZE)  # zeros: TopEnergyAdapter.initial()
         self.DeclareStateOutputPort("mode", self._mode_index)
+        self._rti = capture_rti
+        if capture_rti is not None:
+            N = capture_rti.N
+            self._capture_memory_index = self.DeclareDiscreteState((N + 1) * 4 + 2 * N)
+            self._capturing_index = self.DeclareDiscreteState(1)
         self._problem = None
         if target == "mpc":
             defaults = MpcConfig()
@@ -204,7 +231,7 @@ class SwingUpController(DiscreteController):
             )
             self._exact = isinstance(self._problem, ExactMpcQp)
             self._working_index = self.DeclareDiscreteState(self._problem.horizon)
-        self.solves_optimisation = target == "mpc"
+        self.solves_optimisation = target == "mpc" or capture_rti is not None
 
     @property
     def hand_off_set(self) -> tuple[np.ndarray, float]:
@@ -237,9 +264,16 @@ class SwingUpController(DiscreteController):
         if mode == SWING_UP:
             if self._problem is not None:
                 discrete_state.get_mutable_vector(self._working_index).SetFromVector(np.zeros(self._problem.horizon))
+            if self._rti is not None and self._policy.in_capture(xw):
+                discrete_state.get_mutable_vector(self._adapter_index).SetFromVector(
+                    self._policy.adapter.step(memory, xw)
+                )
+                return self._capture(context, xw, discrete_state)
+            self._stop_capture(discrete_state)
             u, memory, _ = self._policy.step(xw, memory)
             discrete_state.get_mutable_vector(self._adapter_index).SetFromVector(memory)
             return Step(u)
+        self._stop_capture(discrete_state)
         discrete_state.get_mutable_vector(self._adapter_index).SetFromVector(self._policy.adapter.step(memory, xw))
         if self._problem is None:
             return Step(self._design.saturated_lqr(x))
@@ -260,6 +294,26 @@ class SwingUpController(DiscreteController):
             return Step(self._design.saturated_lqr(x), fallback=True)
         limit = self._design.torque_limit
         return Step(float(np.clip(U[0], -limit, limit)))
+
+    def _stop_capture(self, discrete_state) -> None:
+        if self._rti is not None:
+            discrete_state.get_mutable_vector(self._capturing_index).SetAtIndex(0, 0.0)
+
+    def _capture(self, context, xw: np.ndarray, discrete_state) -> Step:
+        """One RTI step of the NMPC capture at the wrapped state xw: warm from the Context's plan while the
+        capture runs, cold (a clipped-LQR rollout) at its first step."""
+        memory = None
+        if context.get_discrete_state(self._capturing_index).GetAtIndex(0) != 0.0:
+            memory = on_branch_of(
+                RtiMemory.from_vector(context.get_discrete_state(self._capture_memory_index).get_value(), self._rti.N),
+                xw,
+            )
+        u, memory, info = self._rti.step(xw, memory)
+        discrete_state.get_mutable_vector(self._capture_memory_index).SetFromVector(memory.to_vector())
+        discrete_state.get_mutable_vector(self._capturing_index).SetAtIndex(0, 1.0)
+        if info["fallback"]:
+            return Step(self._policy.clipped_lqr(xw), fallback=True)
+        return Step(float(u))
 
 
 def target_kind(target: str):
@@ -289,6 +343,7 @@ def _build(config: SwingUpConfig, *, design: Design, scenario) -> SwingUpControl
 
     P, rho = hand_off_set(config, design=design, scenario=scenario)
     model = model_from_urdf()
+    capture_rti = make_rti(NmpcConfig(), design=design, dt=scenario.dt) if config.capture == "nmpc" else None
     policy = SwingUpPolicy(
         law=SpongSwingUp(model=model, gains=config.gains(float(scenario.torque_limit))),
         adapter=config.adapter(model),
@@ -305,6 +360,7 @@ def _build(config: SwingUpConfig, *, design: Design, scenario) -> SwingUpControl
         rho=rho,
         target=config.target,
         exit_factor=config.exit_factor,
+        capture_rti=capture_rti,
     )
 
 
@@ -321,6 +377,7 @@ def _validate(config: SwingUpConfig, *, scenario, label: str) -> None:
     check_positive(config.energy_sine_limit, f"{label}.energy_sine_limit", allow_inf=True)
     for name in ("top_power", "adapt_energy_gate", "adapt_q2_gate"):
         check_positive(getattr(config, name), f"{label}.{name}")
+    check_choice(config.capture, f"{label}.capture", CAPTURES)
     check_positive(config.capture_factor, f"{label}.capture_factor")
     if config.capture_factor < 1.0:
         raise ScenarioError(
@@ -344,10 +401,11 @@ def _describe(config: SwingUpConfig, *, design: Design, scenario) -> str:
     _, rho = hand_off_set(config, design=design, scenario=scenario)
     mpc = MpcConfig()
     target = "clipped LQR" if config.target == "lqr" else f"MPC (horizon {mpc.horizon}, {mpc.formulation})"
+    capture = "clipped-LQR" if config.capture == "lqr" else f"RTI-NMPC (horizon {NmpcConfig().horizon})"
     return (
         f"energy shaping + collocated PFL (k_e {config.energy_gain:g}, k_s {config.energy_sine_gain:g}, "
         f"a_max {config.energy_sine_limit:g}, kp {config.kp:g} -> {config.top_kp:g} at the top, kd {config.kd:g}; "
-        f"energy target adapted per pass, gain {config.adapt_gain:g}; clipped-LQR capture below "
+        f"energy target adapted per pass, gain {config.adapt_gain:g}; {capture} capture below "
         f"{config.capture_factor:g} x the level, not proven) until x'Sx <= {rho:.4g} "
         f"(the clipped LQR's SOS certificate, proven invariant for the target), then {target}; back to swing-up "
         f"beyond {config.exit_factor:g} x that level (not certified). Logs mode (0 swing-up, 1 balance)."
@@ -355,11 +413,16 @@ def _describe(config: SwingUpConfig, *, design: Design, scenario) -> str:
 
 
 def _memory_bytes(config: SwingUpConfig, *, scenario) -> float | None:
-    # The MPC target's, as the mpc kind estimates it for its defaults.
-    if config.target != "mpc":
-        return 0.0
-    kind, target_config = target_kind("mpc")
-    return kind.memory_bytes(target_config, scenario=scenario)
+    # The MPC target's and the NMPC capture's, as their kinds estimate them for their defaults.
+    total = 0.0
+    if config.target == "mpc":
+        kind, target_config = target_kind("mpc")
+        total += kind.memory_bytes(target_config, scenario=scenario)
+    if config.capture == "nmpc":
+        from acrobot_drake.controllers.nmpc import KIND as NMPC_KIND
+
+        total += NMPC_KIND.memory_bytes(NmpcConfig(), scenario=scenario)
+    return total
 
 
 KIND = ControllerKind(

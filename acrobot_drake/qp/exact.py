@@ -56,7 +56,7 @@ certified plan is its unique optimum (up to the tolerances). Two refinements mak
 
 - After the last held step the adjoint is taken as zero (the optimum's v and adjoint vanish there exactly) and
   the tail is tested for v = 0: carried back through the unstable A^T, the tail's rounding otherwise swamps the
-  multipliers (measured on main's solver: warm and cold answers 0.1-20 N*m apart in u_0, both "certified", on 8
+  multipliers (measured on the earlier solver: warm and cold answers 0.1-20 N*m apart in u_0, both "certified", on 8
   of 110 states at N = 400-800; :func:`_kkt_head`).
 - Where a free step precedes a long held run, the cost's curvature in that step is huge (~1e41 at N = 800) and
   rounding of u alone breaks the relative tests; then a Newton refinement on up to 8 free steps decides, also
@@ -72,7 +72,7 @@ recursion inside the stages above is both the exact polish and 10-100x faster. T
 sits before a long held run, the plan's multipliers are differences of huge terms (the cost's curvature in u_10 is
 1.0e42 at N = 800, 3 N*m; the double plan's u_10 is 1.0e-14 N*m, 45 ulp, from the exact restricted optimum), so
 the double certificate cannot always decide them. The QP itself is decided by its data: perturbing x0 by 1e-14
-relative moves the referee's multipliers by at most 368 against magnitudes 1e8-1e13. On main's solver, warm/cold
+relative moves the referee's multipliers by at most 368 against magnitudes 1e8-1e13. On the earlier solver, warm/cold
 cross-checks at N = 800, 3 N*m (``analysis/exact_referee.py``: sequences of unrelated states) found 4 states where
 the one-per-run iterations returned, certified, a plan with a spurious 15-step run at the opposite bound near step
 250: the referee finds its multiplier at that run's first step wrong-signed (-1.1e13 to -3.9e13) and its cost

@@ -206,10 +206,12 @@ class SwingUpPolicy:
         u = clip(-K x, +-limit)                   if V <= capture_factor * rho   (capture)
         u = law.torque(x, energy_offset=memory[0]) otherwise
 
-    The capture is not the hand-off: it is the clipped LQR run as part of the swing-up, in a set larger
+    The capture is not the hand-off: it is a balancing law run as part of the swing-up, in a set larger
     than the certified one and not proven (capture_factor * rho), to steer a state passing near the upright
     into the certified set {V <= rho}; only entering that set hands off (the controller's rule). If the
-    capture fails the state leaves it and the law pumps again. capture_factor = 1 turns it off (the
+    capture fails the state leaves it and the law pumps again. :meth:`step` captures with the clipped LQR;
+    the ``swingup`` controller can capture with the RTI NMPC instead, whose plan is state it keeps in its
+    Context (:mod:`acrobot_drake.controllers.swingup`). capture_factor = 1 turns it off (the
     hand-off catches the state first).
 
     Attributes:
@@ -225,13 +227,22 @@ class SwingUpPolicy:
     rho: float
     capture_factor: float = 30.0
 
+    def in_capture(self, x) -> bool:
+        """Whether the wrapped public state x (4,) is in the capture's set {x^T P x <= capture_factor * rho}."""
+        x = np.asarray(x, dtype=float)
+        return float(x @ self.P @ x) <= self.capture_factor * self.rho
+
+    def clipped_lqr(self, x) -> float:
+        """clip(-K x, +-limit) at the wrapped public state x (4,), N*m."""
+        limit = self.law.gains.torque_limit
+        return float(np.clip(-np.asarray(self.K, dtype=float) @ np.asarray(x, dtype=float), -limit, limit))
+
     def step(self, x, memory) -> tuple[float, np.ndarray, bool]:
-        """(u N*m, new memory, captured) at the wrapped public state x (4,)."""
+        """(u N*m, new memory, captured) at the wrapped public state x (4,), with the clipped-LQR capture."""
         x = np.asarray(x, dtype=float)
         memory = self.adapter.step(memory, x)
-        limit = self.law.gains.torque_limit
-        if float(x @ self.P @ x) <= self.capture_factor * self.rho:
-            return float(np.clip(-np.asarray(self.K, dtype=float) @ x, -limit, limit)), memory, True
+        if self.in_capture(x):
+            return self.clipped_lqr(x), memory, True
         return self.law.torque(x, energy_offset=float(memory[0])), memory, False
 
 
@@ -248,7 +259,8 @@ SHIPPED_GAINS = SwingUpGains(
     top_power=16.0,
     torque_limit=5.0,
 )
-#: The shipped capture: below 30 x the certified level (not proven; it steers into the set).
-SHIPPED_CAPTURE_FACTOR = 30.0
+#: The shipped capture: the RTI NMPC below 100 x the certified level (not proven; it steers into the set).
+SHIPPED_CAPTURE = "nmpc"
+SHIPPED_CAPTURE_FACTOR = 100.0
 #: The shipped energy adaptation (TopEnergyAdapter's fields but the model).
 SHIPPED_ADAPTER = {"gain": 0.5, "energy_gate": 1.5, "q2_gate": 0.1, "limit": 5.0}
