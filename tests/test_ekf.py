@@ -91,6 +91,54 @@ def test_prediction_jacobian_with_substeps_equals_finite_differences():
     assert np.abs(ekf.propagate(x, u)[0] - fine).max() < np.abs(one - fine).max()
 
 
+def _plant_rk4(plant, context, x, u, dt):
+    """One RK4 step of dt (s) on the MultibodyPlant's own time derivatives (its context's parameters)."""
+    from acrobot_drake.plant import set_public_state
+    from acrobot_drake.state import to_public
+
+    def f(z):
+        set_public_state(plant, context, z)
+        plant.get_actuation_input_port().FixValue(context, [u])
+        return to_public(plant.EvalTimeDerivatives(context).CopyToVector())
+
+    k1 = f(x)
+    k2 = f(x + 0.5 * dt * k1)
+    k3 = f(x + 0.5 * dt * k2)
+    k4 = f(x + dt * k3)
+    return x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def test_mass_sensitivity_is_the_plants_under_the_scenarios_model_error():
+    # G_theta's column i is dF/dtheta_i, theta_i the relative error of link i's mass and central inertia. Checked
+    # against the MultibodyPlant itself with model_error's own scaling (apply_model_error on its context) and
+    # RK4 on its time derivatives: central secant of step 1e-3, truncation ~1e-6 relative, tolerance 1e-5
+    # relative to the column. At the upright at rest nothing moves, whatever the masses: G_theta = 0.
+    from acrobot_drake.loop.model_error import ModelErrorConfig, apply_model_error
+    from acrobot_drake.plant import make_plant
+
+    ekf = _ekf(load_scenario(SCENARIO))
+    x, u = np.array([2.5, -3.0, 0.7, 6.0]), 2.0  # a swinging state
+    G_theta = ekf.mass_sensitivity(x, u)
+    plant = make_plant()
+    step = 1e-3
+    for i in range(2):
+        ends = []
+        for sign in (1.0, -1.0):
+            context = plant.CreateDefaultContext()
+            scale = [1.0, 1.0]
+            scale[i] += sign * step
+            apply_model_error(plant, context, ModelErrorConfig(mass_scale=scale))
+            ends.append(_plant_rk4(plant, context, x, u, ekf.dt))
+        secant = (ends[0] - ends[1]) / (2 * step)
+        assert np.abs(secant).max() > 1e-3  # the masses matter here (the test is not vacuous)
+        np.testing.assert_allclose(G_theta[:, i], secant, rtol=0, atol=1e-5 * np.abs(secant).max())
+    assert np.abs(ekf.mass_sensitivity(np.zeros(4), 0.0)).max() < 1e-12
+    assert np.array_equal(ekf.process_noise(x, u), ekf.W)  # mass_scale_std 0: W alone
+    uncertain = dataclasses.replace(ekf, mass_scale_std=(0.1, 0.2))
+    expected = ekf.W + 0.01 * np.outer(G_theta[:, 0], G_theta[:, 0]) + 0.04 * np.outer(G_theta[:, 1], G_theta[:, 1])
+    np.testing.assert_allclose(uncertain.process_noise(x, u), expected, rtol=1e-12, atol=0)
+
+
 def test_angles_wrap_across_pi():
     # Hanging near q1 = pi: a reading just past -pi and a prior just below pi are 2 mrad
     # apart, and the correction moves the estimate by a fraction of 2 mrad, not of 2 pi.
@@ -222,6 +270,9 @@ def test_same_seed_same_bits_from_a_fresh_context():
         # Settings of the EKF with the steady-state filter would silently do nothing.
         ("{estimator: {kind: steady_state, substeps: 4}}", "estimator.substeps"),
         ("{estimator: {kind: steady_state, initial_std: [0.1, 0.1, 0.1, 0.1]}}", "estimator.initial_std"),
+        ("{estimator: {kind: steady_state, mass_scale_std: [0.1, 0.1]}}", "estimator.mass_scale_std"),
+        ("{estimator: {kind: ekf, mass_scale_std: [0.1, -0.1]}}", "estimator.mass_scale_std"),
+        ("{estimator: {kind: ekf, mass_scale_std: [0.1]}}", "estimator.mass_scale_std"),
     ],
 )
 def test_bad_ekf_config_is_rejected_naming_the_field(text, field):

@@ -17,6 +17,20 @@ One period::
     correct:  S = C P⁻ C^T + V,  L = P⁻ C^T S^-1,
               x̂ = x⁻ + L wrap(y - C x⁻),  P = (I - L C) P⁻ (I - L C)^T + L V L^T  (Joseph form)
 
+**Mass uncertainty** (``mass_scale_std`` = (s1, s2), default 0). The filter predicts with the
+URDF's masses; the plant may differ (``model_error``). With s_i > 0 each prediction adds to W
+what such an error would move the prediction by over the period::
+
+    P⁻ = G P G^T + W + G_theta diag(s1^2, s2^2) G_theta^T,   G_theta = dF/dtheta at theta = 0,
+
+theta_i the relative error of link i's mass and central inertia (scaled together, as
+``model_error.mass_scale`` scales the plant's). G_theta is a central difference of F in theta_i
+(step 1e-4: truncation ~1e-8 relative, far below the term). It is large while the acrobot swings
+(gravity and inertia torques of several N*m) and vanishes at the upright at rest, where the
+filter is the steady-state one as before. This treats a constant parameter error as white
+noise, so it widens the covariance where the model is least trustworthy rather than estimating
+the masses (an augmented state would): a heuristic, measured in docs/swingup.md.
+
 V is the encoders' error variance as the scenario states it (``measurement_noise_std``; the
 honest value is noise_std^2 + delta^2 / 12, delta one count: the rounding error is uniform on
 one count). The torque u is the one the plant received on [t_{k-1}, t_k) (after saturation and
@@ -67,6 +81,7 @@ class ExtendedKalmanFilter:
         W: (4, 4) process noise covariance per period, public order (rad^2, rad^2/s^2).
         V: (2, 2) measurement noise covariance, rad^2.
         delay_steps: 0 (output x̂_{k|k}) or 1 (output x̂_{k|k-1}, readings one period old).
+        mass_scale_std: (2,) the links' relative mass uncertainty (0: none; module docstring).
     """
 
     model: AcrobotModel
@@ -75,6 +90,7 @@ class ExtendedKalmanFilter:
     W: np.ndarray
     V: np.ndarray
     delay_steps: int
+    mass_scale_std: tuple[float, float] = (0.0, 0.0)
 
     @classmethod
     def make(
@@ -86,9 +102,11 @@ class ExtendedKalmanFilter:
         delay_steps: int,
         substeps: int = 1,
         model: AcrobotModel | None = None,
+        mass_scale_std=(0.0, 0.0),
     ) -> "ExtendedKalmanFilter":
         """The filter for a period dt (s), per-period process noise std (4,) (rad, rad/s), encoder
-        noise std (2,) (rad, > 0), readings 0 or 1 period late; the model defaults to the URDF's.
+        noise std (2,) (rad, > 0), readings 0 or 1 period late, the links' relative mass uncertainty
+        (2,) (dimensionless, >= 0); the model defaults to the URDF's.
 
         Raises:
             ValueError: a bad size or value.
@@ -98,6 +116,9 @@ class ExtendedKalmanFilter:
             raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a finite period > 0 in s, got {dt!r}")
+        s = np.asarray(mass_scale_std, dtype=float)
+        if s.shape != (2,) or not np.all(np.isfinite(s)) or np.any(s < 0):
+            raise ValueError(f"mass_scale_std must be 2 finite numbers >= 0, got {mass_scale_std!r}")
         return cls(
             model=model or AcrobotModel.from_plant(),
             dt=float(dt),
@@ -105,6 +126,7 @@ class ExtendedKalmanFilter:
             W=np.diag(w**2),
             V=np.diag(v**2),
             delay_steps=int(delay_steps),
+            mass_scale_std=(float(s[0]), float(s[1])),
         )
 
     def propagate(self, x: np.ndarray, u: float) -> tuple[np.ndarray, np.ndarray]:
@@ -116,10 +138,36 @@ class ExtendedKalmanFilter:
             G = J[:, :4] @ G
         return x, G
 
+    def mass_sensitivity(self, x: np.ndarray, u: float) -> np.ndarray:
+        """(4, 2) G_theta = dF/dtheta at (x, u): F's change per relative error of link 1's and link 2's
+        mass and central inertia (scaled together), by central differences with step 1e-4."""
+        step, h, columns = 1e-4, self.dt / self.substeps, []
+        for mass, inertia in (("m1", "J1"), ("m2", "J2")):
+            ends = []
+            for sign in (1.0, -1.0):
+                scale = 1.0 + sign * step
+                model = dataclasses.replace(
+                    self.model,
+                    **{mass: getattr(self.model, mass) * scale, inertia: getattr(self.model, inertia) * scale},
+                )
+                z = np.asarray(x, dtype=float)
+                for _ in range(self.substeps):
+                    z = model.rk4_step(z, u, h)
+                ends.append(z)
+            columns.append((ends[0] - ends[1]) / (2.0 * step))
+        return np.column_stack(columns)
+
+    def process_noise(self, x: np.ndarray, u: float) -> np.ndarray:
+        """(4, 4) the covariance a prediction from (x, u) adds: W, plus the mass uncertainty's term if set."""
+        if not any(self.mass_scale_std):
+            return self.W
+        G_theta = self.mass_sensitivity(x, u)
+        return self.W + (G_theta * np.square(self.mass_scale_std)) @ G_theta.T
+
     def predict(self, x: np.ndarray, P: np.ndarray, u: float) -> tuple[np.ndarray, np.ndarray]:
         """The prior (x⁻ (4,), P⁻ (4, 4)) one period after (x, P) under torque u (N*m)."""
         x_next, G = self.propagate(x, u)
-        P_next = G @ P @ G.T + self.W
+        P_next = G @ P @ G.T + self.process_noise(x, u)
         return x_next, 0.5 * (P_next + P_next.T)
 
     def gain(self, P_prior: np.ndarray) -> np.ndarray:
@@ -173,6 +221,7 @@ class ExtendedKalmanFilter:
             measurement_noise_std=np.asarray(cfg.measurement_noise_std, dtype=float),
             delay_steps=scenario.sensors.delay_steps,
             substeps=cfg.substeps,
+            mass_scale_std=np.asarray(cfg.mass_scale_std, dtype=float),
         )
 
     def replay(self, x0, P0, readings, u) -> tuple[np.ndarray, np.ndarray]:

@@ -80,6 +80,12 @@ class EstimatorConfig:
             estimate's error, rad and rad/s (P_0 = diag(initial_std^2)); the
             default 0.05 is the swing-up Monte Carlo's start perturbation.
         substeps: ``ekf`` only: RK4 steps per period in its prediction (>= 1).
+        mass_scale_std: (2,) ``ekf`` only: the filter's uncertainty in each link's mass
+            (dimensionless std of the scale on the link's mass and central inertia, as
+            ``model_error.mass_scale`` applies it to the plant; 0.1: 10%). Each prediction
+            adds to W what that uncertainty moves the predicted state by over the period,
+            G_theta diag(mass_scale_std^2) G_theta^T (:mod:`acrobot_drake.loop.ekf`); the
+            default 0 adds nothing.
     """
 
     enabled: bool = False
@@ -89,6 +95,7 @@ class EstimatorConfig:
     initial_estimate: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0])
     initial_std: list[float] = dataclasses.field(default_factory=lambda: [0.05, 0.05, 0.05, 0.05])
     substeps: int = 1
+    mass_scale_std: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0])
 
 
 C_ANGLES: np.ndarray = np.eye(4)[list(ANGLE_INDICES)]
@@ -321,11 +328,12 @@ class OutputFeedback(LoopFeature):
         check_choice(estimator.kind, "estimator.kind", ESTIMATOR_KINDS)
         check_vector(estimator.initial_std, "estimator.initial_std", 4, nonnegative=True)
         check_int(estimator.substeps, "estimator.substeps", minimum=1)
+        check_vector(estimator.mass_scale_std, "estimator.mass_scale_std", 2, nonnegative=True)
         if estimator.kind != "ekf":
             # The steady-state filter has no covariance to start or model to integrate:
             # these settings would silently do nothing.
             defaults = EstimatorConfig()
-            for name in ("initial_std", "substeps"):
+            for name in ("initial_std", "substeps", "mass_scale_std"):
                 if getattr(estimator, name) != getattr(defaults, name):
                     raise ScenarioError(f"estimator.{name} is set but applies only to estimator.kind: ekf")
         if not estimator.enabled and sensors != SensorConfig():
