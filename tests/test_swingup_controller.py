@@ -207,3 +207,30 @@ def test_montecarlo_refuses_bad_input_with_one_line_naming_it(args, named, capsy
     assert main(args) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and named in err[0]
+
+
+def test_montecarlo_csv_holds_each_start_and_its_logged_outcome(tmp_path, capsys):
+    # Two 2 s runs: too short to swing up, so neither is handed off nor balanced (the hanging acrobot is not
+    # within 0.1 rad of upright); the CSV's starts are the seeded ones (independently drawn here), to the 9
+    # digits written, and a PNG path that is a folder fails with one line before anything is written.
+    from acrobot_drake.swingup.montecarlo import CSV_COLUMNS, main
+    from acrobot_drake.swingup.starts import perturbed_starts
+
+    csv_path = tmp_path / "mc.csv"
+    assert (
+        main(
+            ["--starts", "2", "--seed", "4", "--duration", "2", "--controllers", "swingup_lqr", "--csv", str(csv_path)]
+        )
+        == 0
+    )
+    lines = csv_path.read_text().strip().splitlines()
+    assert lines[0].split(",") == list(CSV_COLUMNS) and len(lines) == 3
+    rows = [line.split(",") for line in lines[1:]]
+    np.testing.assert_allclose([[float(v) for v in r[2:6]] for r in rows], perturbed_starts(2, seed=4), rtol=1e-8)
+    assert [r[6] for r in rows] == ["0", "0"] and [r[7] for r in rows] == ["", ""]
+    capsys.readouterr()
+    (tmp_path / "folder.png").mkdir()
+    other = tmp_path / "other.csv"
+    args = ["--starts", "1", "--duration", "0.1", "--controllers", "swingup_lqr", "--png", str(tmp_path / "folder.png")]
+    assert main([*args, "--csv", str(other)]) == 2
+    assert "folder" in capsys.readouterr().err and not other.exists()

@@ -13,6 +13,7 @@ wipe a folder of other files.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -170,6 +171,26 @@ def write_results(
     finally:
         for temporary, _ in staged:
             temporary.unlink(missing_ok=True)
+
+
+@contextlib.contextmanager
+def atomic_path(destination):
+    """Yields a temporary path beside ``destination`` to write to; on success it replaces ``destination``
+    (an ordinary file's mode), on an exception it is removed and ``destination`` is left as it was."""
+    destination = Path(destination)
+    if destination.is_dir():
+        raise ScenarioError(f"{str(destination)!r} is a folder; name a file")
+    destination.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(
+        prefix=f".{destination.stem}-", suffix=destination.suffix, dir=destination.parent
+    )
+    os.close(handle)
+    try:
+        yield Path(temporary)
+        os.chmod(temporary, 0o666 & ~_umask())
+        os.replace(temporary, destination)
+    finally:
+        Path(temporary).unlink(missing_ok=True)
 
 
 def _umask() -> int:

@@ -17,10 +17,6 @@ term in the desired elbow acceleration (Spong uses k E~ q1dot): once the links
 are nearly aligned (q2 ~ 0), u ~ h2 - (M12/M11) h1 = c sin q1 with c = 2.45 N*m here,
 so dE/dt = q2dot u ~ c sin(q1) q2dot, and driving the elbow against E~ sin q1
 removes an energy error at a rate ~ E~ sin^2 q1. u_e alone stalls there (q2dot ~ 0).
-Measured on the plain simulation from a start on the rigid-pendulum orbit with
-E~ = 0.77 J (k_p = 10, k_d = 6): Spong's +k E~ q1dot made E~ grow (to 1.6 J in 12 s
-at k = 0.3), the opposite sign let it fall slowly (to 0.12 J in 14 s at k = 1), and
--k_s E~ sin q1 at k_s = 10 entered the certified set at 12 s.
 
 Why it pumps: the acrobot is frictionless, so dE/dt = q2dot * u (the power of the
 only actuated joint). Unclipped,
@@ -154,8 +150,9 @@ class TopEnergyAdapter:
     """Adapts the energy the law regulates to from the passes it observes near the upright (constants only).
 
     Why: the law's E is the model's. Under model error the model's energy is not conserved by the plant, and
-    the law settles on an orbit that passes the upright with a steady energy error (measured on the plain
-    simulation, link 2 10% heavier: +0.13 J at every pass, 3.6 s apart, never in the hand-off set). At a pass
+    the law settles on an orbit that passes the upright with a steady energy error (measured in the project's
+    loop without this adaptation, the top stiffness or a capture, link 2 10% heavier, seed 11's first start:
+    +0.13 to +0.14 J at every pass, 3.6 s apart, the elbow 0.14-0.19 rad off, never in the hand-off set). At a pass
     with the links aligned the model's E~ measures the miss directly: at a turning point below the upright
     (q1dot = 0) E~ = (a4 + a5)(cos q1 - 1) < 0 (too little energy), crossing the upright (q1 = 0)
     E~ = 1/2 M11 q1dot^2 > 0 (too much); the plant's values differ only by the parameters' ratio, with the same

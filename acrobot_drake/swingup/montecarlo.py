@@ -12,7 +12,9 @@ last second and at the end; within the scenario's duration, 30 s for swing-up),
 the distribution of the swing-up times (``first_mode_change_s``: the first entry
 into the hand-off set, from the logged mode) over the balanced starts, how many
 never handed off, and the peak |u|. ``--verbose`` prints one line per start; progress goes to stderr
-about every 10 s.
+about every 10 s. ``--csv FILE`` writes one row per instance and start, ``--png FILE`` the share of
+starts handed off and balanced by each time (one curve per instance); both are written only once every
+run has finished, through a temporary file, so a failed or interrupted run leaves no half-written file.
 
 The scenario options are the shared ones (``--scenario``, ``--scenario-text``,
 ``--torque-limit``, ...), so the robustness axes run the same way, e.g.
@@ -24,6 +26,7 @@ from __future__ import annotations
 import dataclasses
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -121,6 +124,78 @@ def summary(outcomes: list[StartOutcome]) -> str:
     return "\n".join(lines)
 
 
+CSV_COLUMNS = (
+    "instance",
+    "start",
+    "q1_0",
+    "q1dot_0",
+    "q2_0",
+    "q2dot_0",
+    "balanced",
+    "swing_up_s",
+    "mode_changes",
+    "peak_abs_u",
+    "stop_reason",
+)
+
+
+def write_csv(path, results: dict[str, list[StartOutcome]]) -> None:
+    """One row per instance and start (columns :data:`CSV_COLUMNS`; swing_up_s empty if never handed off)."""
+    import csv
+
+    from acrobot_drake.results.writer import atomic_path
+
+    with atomic_path(path) as tmp, open(tmp, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(CSV_COLUMNS)
+        for name, outcomes in results.items():
+            for i, o in enumerate(outcomes):
+                entry = "" if o.swing_up_s is None else f"{o.swing_up_s:.2f}"
+                writer.writerow(
+                    [name, i, *(f"{v:.9g}" for v in o.x0), int(o.balanced), entry, o.mode_changes]
+                    + [f"{o.peak_abs_u:.6g}", o.stop_reason or ""]
+                )
+
+
+def draw(path, results: dict[str, list[StartOutcome]], *, title: str, duration: float) -> None:
+    """The share of starts handed off, and handed off and balanced at the end, by each time (s)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from acrobot_drake.results.writer import atomic_path
+
+    fig, ax = plt.subplots(figsize=(7.0, 4.2), constrained_layout=True)
+    grid = np.linspace(0.0, duration, 601)
+    for name, outcomes in results.items():
+        n = len(outcomes)
+        entered = np.array([o.swing_up_s for o in outcomes if o.swing_up_s is not None])
+        ok = np.array([o.swing_up_s for o in outcomes if o.swing_up_s is not None and o.balanced])
+        (line,) = ax.step(grid, [(ok <= t).sum() / n for t in grid], where="post", label=f"{name}: balanced")
+        ax.step(
+            grid,
+            [(entered <= t).sum() / n for t in grid],
+            where="post",
+            linestyle=":",
+            color=line.get_color(),
+            label=f"{name}: handed off",
+        )
+        if ok.size:
+            ax.axvline(np.median(ok), color=line.get_color(), linewidth=0.8, alpha=0.5)
+    ax.axhline(0.95, color="grey", linewidth=0.8, linestyle="--", label="95%")
+    ax.set_xlabel("time of the hand-off (first entry into the proven set), s")
+    ax.set_ylabel("share of the starts")
+    ax.set_xlim(0.0, duration)
+    ax.set_ylim(0.0, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper left", fontsize=8)
+    ax.set_title(title, fontsize=9)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=120, format="png")
+    plt.close(fig)
+
+
 def build_parser():
     parser = OneLineParser(
         prog="python -m acrobot_drake.swingup.montecarlo",
@@ -132,6 +207,10 @@ def build_parser():
     parser.add_argument("--seed", type=int, default=None, help="seed of the starts (default: 2026, starts.STARTS_SEED)")
     parser.add_argument("--std", type=float, default=None, help="perturbation std, rad and rad/s (default 0.05)")
     parser.add_argument("--verbose", action="store_true", help="one line per start")
+    parser.add_argument("--csv", default=None, metavar="FILE", help="write one row per instance and start")
+    parser.add_argument(
+        "--png", default=None, metavar="FILE", help="draw the share handed off and balanced by each time"
+    )
     return parser
 
 
@@ -148,6 +227,9 @@ def main(argv: list[str] | None = None) -> int:
         std = PERTURBATION_STD if args.std is None else args.std
         if not (np.isfinite(std) and std >= 0):
             raise ScenarioError(f"--std must be finite and >= 0, got {std!r}")
+        for option, path in (("--csv", args.csv), ("--png", args.png)):
+            if path is not None and Path(path).is_dir():
+                raise ScenarioError(f"{option} {path!r} is a folder; name a file")
         scenario = scenario_from_args(args)
         check_budget(estimate(scenario), force=args.force, prog=prog)
     except ScenarioError as e:
@@ -159,9 +241,10 @@ def main(argv: list[str] | None = None) -> int:
         f"scenario {scenario.name!r}: {args.starts} starts [pi, 0, 0, 0] + N(0, {std:g}^2) (seed {seed}), "
         f"{scenario.duration:g} s, torque limit {scenario.torque_limit:g} N*m"
     )
+    results = {}
     for name in scenario.controllers:
         wall, cpu = time.perf_counter(), time.process_time()
-        outcomes = run_starts(scenario, name, starts, progress=_stderr_progress(name))
+        outcomes = results[name] = run_starts(scenario, name, starts, progress=_stderr_progress(name))
         print(f"{name}:")
         if args.verbose:
             for i, o in enumerate(outcomes):
@@ -172,6 +255,13 @@ def main(argv: list[str] | None = None) -> int:
             f"  {time.perf_counter() - wall:.1f} s wall, {time.process_time() - cpu:.1f} s CPU (shared machine: noisy)",
             flush=True,
         )
+    if args.csv:
+        write_csv(args.csv, results)
+        print(f"wrote {args.csv}")
+    if args.png:
+        title = f"{scenario.name}: {args.starts} starts (seed {seed}), |u| <= {scenario.torque_limit:g} N*m"
+        draw(args.png, results, title=title, duration=scenario.duration)
+        print(f"wrote {args.png}")
     return 0
 
 
