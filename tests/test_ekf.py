@@ -32,6 +32,7 @@ def _ekf(scenario, delay_steps=None, substeps=None) -> ExtendedKalmanFilter:
         measurement_noise_std=v,
         delay_steps=scenario.sensors.delay_steps if delay_steps is None else delay_steps,
         substeps=scenario.estimator.substeps if substeps is None else substeps,
+        mass_scale_std=scenario.estimator.mass_scale_std,
     )
 
 
@@ -133,7 +134,8 @@ def test_mass_sensitivity_is_the_plants_under_the_scenarios_model_error():
         assert np.abs(secant).max() > 1e-3  # the masses matter here (the test is not vacuous)
         np.testing.assert_allclose(G_theta[:, i], secant, rtol=0, atol=1e-5 * np.abs(secant).max())
     assert np.abs(ekf.mass_sensitivity(np.zeros(4), 0.0)).max() < 1e-12
-    assert np.array_equal(ekf.process_noise(x, u), ekf.W)  # mass_scale_std 0: W alone
+    certain = dataclasses.replace(ekf, mass_scale_std=(0.0, 0.0))
+    assert np.array_equal(certain.process_noise(x, u), ekf.W)  # mass_scale_std 0: W alone
     uncertain = dataclasses.replace(ekf, mass_scale_std=(0.1, 0.2))
     expected = ekf.W + 0.01 * np.outer(G_theta[:, 0], G_theta[:, 0]) + 0.04 * np.outer(G_theta[:, 1], G_theta[:, 1])
     np.testing.assert_allclose(uncertain.process_noise(x, u), expected, rtol=1e-12, atol=0)

@@ -26,10 +26,13 @@ what such an error would move the prediction by over the period::
 theta_i the relative error of link i's mass and central inertia (scaled together, as
 ``model_error.mass_scale`` scales the plant's). G_theta is a central difference of F in theta_i
 (step 1e-4: truncation ~1e-8 relative, far below the term). It is large while the acrobot swings
-(gravity and inertia torques of several N*m) and vanishes at the upright at rest, where the
-filter is the steady-state one as before. This treats a constant parameter error as white
-noise, so it widens the covariance where the model is least trustworthy rather than estimating
-the masses (an augmented state would): a heuristic, measured in docs/swingup.md.
+(gravity and inertia torques of several N*m) and vanishes only at the upright at rest with no
+torque. Balancing, the torque and the state are small but not zero, and a mass error changes the
+response to them, so with s_i > 0 the filter does not become the steady-state one at the upright
+(its gain stays larger: measured in docs/swingup.md); with s = 0 it does. This treats a constant
+parameter error as white noise, so it widens the covariance where the model is least trustworthy
+rather than estimating the masses (an augmented state would): a heuristic, measured in
+docs/swingup.md.
 
 V is the encoders' error variance as the scenario states it (``measurement_noise_std``; the
 honest value is noise_std^2 + delta^2 / 12, delta one count: the rounding error is uniform on
@@ -52,8 +55,8 @@ covariance is unaffected by wrapping (a shift by 2 pi has Jacobian I).
 **Hand-off.** One filter runs the whole run: there is no switch. The balancing controller, after
 the swing-up hands off, reads the same estimate the swing-up law read. Near the upright, with
 x̂ and u near 0, G tends to the upright zero-order-hold Ad (to RK4's truncation, ~1e-8
-relative here) and P to the steady-state filter's Riccati solution, so the EKF becomes the
-steady-state filter there (a test checks the gain). A switch would need a rule and a handed-over
+relative here) and, without mass uncertainty, P to the steady-state filter's Riccati solution,
+so the EKF becomes the steady-state filter there (a test checks the gain). A switch would need a rule and a handed-over
 covariance, and buys nothing the converged filter does not already do.
 
 **State in the Context.** The estimate (4) and the covariance (16, row-major) are two discrete

@@ -100,6 +100,9 @@ class EstimatorConfig:
 
 C_ANGLES: np.ndarray = np.eye(4)[list(ANGLE_INDICES)]
 
+#: EstimatorConfig fields only the ``ekf`` kind reads (the steady-state filter refuses them set).
+EKF_ONLY_FIELDS: tuple[str, ...] = ("initial_std", "substeps", "mass_scale_std")
+
 #: The estimator kinds: the steady-state filter designed at the upright, and the
 #: extended Kalman filter on the nonlinear model (:mod:`acrobot_drake.loop.ekf`).
 ESTIMATOR_KINDS: tuple[str, ...] = ("steady_state", "ekf")
@@ -333,7 +336,7 @@ class OutputFeedback(LoopFeature):
             # The steady-state filter has no covariance to start or model to integrate:
             # these settings would silently do nothing.
             defaults = EstimatorConfig()
-            for name in ("initial_std", "substeps", "mass_scale_std"):
+            for name in EKF_ONLY_FIELDS:
                 if getattr(estimator, name) != getattr(defaults, name):
                     raise ScenarioError(f"estimator.{name} is set but applies only to estimator.kind: ekf")
         if not estimator.enabled and sensors != SensorConfig():

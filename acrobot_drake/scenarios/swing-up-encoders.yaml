@@ -5,7 +5,7 @@
 # it (hanging, gravity acts the other way): with it the swing-up never hands off.
 # The EKF predicts with the nonlinear model and runs the whole run: after the
 # hand-off it tends to the steady-state filter (docs/swingup.md). Units: rad,
-# rad/s, s, N*m.
+# rad/s, s, N*m; mass_scale_std is dimensionless.
 name: swing-up-encoders
 description: "swing-up from hanging at |u| <= 5 N*m with encoders and an extended Kalman filter"
 x0: [3.16, 0.02, -0.03, 0.0]
@@ -31,3 +31,7 @@ estimator:
   # swing-up Monte Carlo perturbs each coordinate of the start by 0.05).
   initial_estimate: [3.14159, 0.0, 0.0, 0.0]
   initial_std: [0.05, 0.05, 0.05, 0.05]
+  # The filter allows for each link's mass (and central inertia) being 10% off the
+  # URDF's: each prediction widens its covariance by what such an error moves the
+  # state over one period (large while swinging, zero at the upright at rest).
+  mass_scale_std: [0.1, 0.1]

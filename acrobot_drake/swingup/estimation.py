@@ -1,6 +1,6 @@
 """The estimation error along a seeded swing-up: the EKF against the upright steady-state filter.
 
-    python -m acrobot_drake.swingup.estimation [--seed 1] [--controller swingup_lqr]
+    python -m acrobot_drake.swingup.estimation [--seed 1] [--controller swingup_lqr] [--scenario-text YAML]
 
 Runs the ``swing-up-encoders`` scenario's controller (encoders + EKF) once, and prints the RMS and
 max of x - x̂ per coordinate (angles wrapped) during the swing-up (mode 0) and after the hand-off
@@ -14,7 +14,8 @@ max of x - x̂ per coordinate (angles wrapped) during the swing-up (mode 0) and 
 
 It also prints the EKF's normalised estimation error squared (e^T P^-1 e, P the filter's own
 covariance, replayed offline from the logged readings and torques), whose mean is 4 for a
-consistent filter on four states.
+consistent filter on four states, and how far the EKF's measurement-update gain is from the
+steady-state filter's after the hand-off (max over a window of ||L_k - L|| / ||L||, Frobenius).
 """
 
 import argparse
@@ -28,8 +29,8 @@ from acrobot_drake.comparison import prepare
 from acrobot_drake.linearization import upright_linear_model
 from acrobot_drake.loop import build, run
 from acrobot_drake.loop.ekf import ExtendedKalmanFilter, initial_covariance
-from acrobot_drake.loop.estimator import design_kalman
-from acrobot_drake.scenario import load_scenario
+from acrobot_drake.loop.estimator import EKF_ONLY_FIELDS, EstimatorConfig, design_kalman
+from acrobot_drake.scenario import load_scenario, merge_yaml
 from acrobot_drake.state import PUBLIC_STATE_NAMES, wrap_angles
 
 SCENARIO = "swing-up-encoders"
@@ -71,6 +72,19 @@ def replay_ekf(scenario, trajectory) -> tuple[np.ndarray, np.ndarray]:
     )
 
 
+def ekf_gains(scenario, x_hat: np.ndarray, P: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """(K, 4, 2) the EKF's measurement-update gain at each step of a replay (estimates x_hat (K, 4) and
+    covariances P (K, 4, 4) of readings taken with no delay); row 0 uses the initial covariance as the prior."""
+    if scenario.sensors.delay_steps != 0:
+        raise ScenarioError("the gain comparison is for readings with no delay (sensors.delay_steps: 0)")
+    ekf = ExtendedKalmanFilter.for_scenario(scenario)
+    gains = [ekf.gain(initial_covariance(scenario.estimator.initial_std))]
+    for k in range(1, len(x_hat)):
+        _, prior = ekf.predict(x_hat[k - 1], P[k - 1], u[k - 1])
+        gains.append(ekf.gain(prior))
+    return np.array(gains)
+
+
 def table(label: str, e: np.ndarray, mode: np.ndarray | None) -> None:
     parts = [("swing-up", mode == 0), ("after hand-off", mode == 1)] if mode is not None else [("all", None)]
     for part, rows in parts:
@@ -94,9 +108,20 @@ def main(argv: list[str] | None = None) -> None:
         default="swingup_lqr",
         help=f"a swingup instance of the {SCENARIO} scenario (default swingup_lqr)",
     )
+    parser.add_argument(
+        "--scenario-text",
+        default=None,
+        metavar="YAML",
+        help=f"YAML merged onto the {SCENARIO} scenario, e.g. '{{estimator: {{mass_scale_std: [0, 0]}}}}'",
+    )
     args = parser.parse_args(argv)
     wall, cpu = time.perf_counter(), time.process_time()
     base = load_scenario(SCENARIO)
+    if args.scenario_text:
+        try:
+            base = merge_yaml(base, args.scenario_text)
+        except ScenarioError as error:
+            parser.exit(2, f"{parser.prog}: error: {error}\n")
     if args.seed is not None:
         base = dataclasses.replace(base, seed=args.seed)
     try:
@@ -123,8 +148,24 @@ def main(argv: list[str] | None = None) -> None:
                 f"  EKF NEES e^T P^-1 e, {part}: mean {nees[rows].mean():.3f} (4 if consistent), "
                 f"median {np.median(nees[rows]):.3f}, p99 {np.percentile(nees[rows], 99):.2f}"
             )
+    # The same noise model in the steady-state filter; the EKF's own settings back to their defaults.
+    defaults = EstimatorConfig()
+    ekf_only = {name: getattr(defaults, name) for name in EKF_ONLY_FIELDS}
+    if handed.size and scenario.sensors.delay_steps == 0:
+        cfg = scenario.estimator
+        L_ss = design_kalman(
+            model=upright_linear_model(scenario.dt),
+            process_noise_std=np.asarray(cfg.process_noise_std),
+            measurement_noise_std=np.asarray(cfg.measurement_noise_std),
+            delay_steps=0,
+        ).L
+        gaps = np.linalg.norm(ekf_gains(scenario, x_replay, P, ekf_run.u) - L_ss, axis=(1, 2)) / np.linalg.norm(L_ss)
+        t_off = ekf_run.t - ekf_run.t[handed[0]]
+        for label, rows in (("first second", (t_off >= 0) & (t_off < 1.0)), ("after 5 s", t_off >= 5.0)):
+            if rows.any():
+                print(f"  EKF gain vs the steady-state gain after the hand-off, {label}: max {gaps[rows].max():.2%}")
     steady = dataclasses.replace(
-        scenario, estimator=dataclasses.replace(scenario.estimator, kind="steady_state", initial_std=[0.05] * 4)
+        scenario, estimator=dataclasses.replace(scenario.estimator, kind="steady_state", **ekf_only)
     )
     _, ss_run = run_one(steady, args.controller)
     ss_mode = ss_run.signals["mode"].astype(int).ravel()
