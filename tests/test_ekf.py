@@ -289,3 +289,26 @@ def test_default_estimator_is_the_steady_state_filter():
     assert scenario.estimator.kind == "steady_state"
     scenario, built, _ = _run(dataclasses.replace(scenario, duration=0.05), controller="lqr")
     assert isinstance(built.loop.systems["kalman_filter"], KalmanFilterSystem)
+
+
+def test_estimation_commands_gains_rebuild_the_logged_estimates():
+    # swingup.estimation compares the EKF's gain with the steady-state filter's; the gains it computes must be
+    # the ones the filter applied: with them, x̂_k = F(x̂_{k-1}, u_{k-1}) + L_k wrap(y_k - C F(...)) reproduces the
+    # logged estimate (1 s of swing-up, mass term on as shipped). Same arithmetic up to the order of the
+    # products: tolerance 1e-12 rad, rad/s.
+    from acrobot_drake.loop.estimator import C_ANGLES
+    from acrobot_drake.state import wrap_angle
+    from acrobot_drake.swingup.estimation import ekf_gains, replay_ekf
+
+    scenario = merge_yaml(load_scenario(SCENARIO), "{duration: 1.0}")
+    assert any(scenario.estimator.mass_scale_std)
+    scenario, _, trajectory = _run(scenario)
+    x_hat, P = replay_ekf(scenario, trajectory)
+    np.testing.assert_array_equal(x_hat, trajectory.signals["x_hat"])
+    gains = ekf_gains(scenario, x_hat, P, trajectory.u)
+    ekf = ExtendedKalmanFilter.for_scenario(scenario)
+    y = trajectory.signals["y"]
+    for k in range(1, len(x_hat)):
+        prior, _ = ekf.propagate(x_hat[k - 1], trajectory.u[k - 1])
+        rebuilt = wrap_angles(prior + gains[k] @ wrap_angle(y[k] - C_ANGLES @ prior))
+        np.testing.assert_allclose(rebuilt, x_hat[k], rtol=0, atol=1e-12)
