@@ -275,6 +275,13 @@ def test_same_seed_same_bits_from_a_fresh_context():
         ("{estimator: {kind: steady_state, mass_scale_std: [0.1, 0.1]}}", "estimator.mass_scale_std"),
         ("{estimator: {kind: ekf, mass_scale_std: [0.1, -0.1]}}", "estimator.mass_scale_std"),
         ("{estimator: {kind: ekf, mass_scale_std: [0.1]}}", "estimator.mass_scale_std"),
+        (
+            "{estimator: {kind: steady_state, mass_scale_std: [0.0, 0.0], estimate_masses: true}}",
+            "estimator.estimate_masses",
+        ),
+        ("{estimator: {kind: ekf, estimate_masses: true, mass_scale_std: [0.0, 0.1]}}", "estimator.estimate_masses"),
+        ("{estimator: {kind: ekf, mass_walk_std: 1.0e-4, estimate_masses: false}}", "estimator.mass_walk_std"),
+        ("{estimator: {kind: ekf, estimate_masses: true, mass_walk_std: -1.0}}", "estimator.mass_walk_std"),
     ],
 )
 def test_bad_ekf_config_is_rejected_naming_the_field(text, field):
@@ -305,10 +312,41 @@ def test_estimation_commands_gains_rebuild_the_logged_estimates():
     scenario, _, trajectory = _run(scenario)
     x_hat, P = replay_ekf(scenario, trajectory)
     np.testing.assert_array_equal(x_hat, trajectory.signals["x_hat"])
-    gains = ekf_gains(scenario, x_hat, P, trajectory.u)
+    gains = ekf_gains(scenario, trajectory)
     ekf = ExtendedKalmanFilter.for_scenario(scenario)
     y = trajectory.signals["y"]
     for k in range(1, len(x_hat)):
         prior, _ = ekf.propagate(x_hat[k - 1], trajectory.u[k - 1])
         rebuilt = wrap_angles(prior + gains[k] @ wrap_angle(y[k] - C_ANGLES @ prior))
         np.testing.assert_allclose(rebuilt, x_hat[k], rtol=0, atol=1e-12)
+
+
+def test_mass_estimating_ekf_identifies_link_2_heavier_and_its_log_replays_bit_for_bit():
+    # estimate_masses: the mass scales are two more states of the filter. The plant's link 2 is 10% heavier
+    # (model_error) and nothing tells the filter so; swinging, the readings do: measured 3 s into the swing-up
+    # theta = [-6.5e-4, 0.0997] with posterior std ~1e-3. Tolerance 0.01 on each (a filter that did not learn
+    # would be 0.1 off on theta_2), and the logged estimate is the offline replay's, bit for bit.
+    scenario = merge_yaml(
+        load_scenario(SCENARIO),
+        "{duration: 3.0, model_error: {mass_scale: [1.0, 1.1]}, "
+        "estimator: {estimate_masses: true, mass_walk_std: 1.0e-4}}",
+    )
+    scenario, _, trajectory = _run(scenario)
+    ekf = ExtendedKalmanFilter.for_scenario(scenario)
+    assert ekf.size == 6
+    cfg = scenario.estimator
+    x, P = ekf.replay(
+        cfg.initial_estimate, initial_covariance(cfg.initial_std), trajectory.signals["y"], trajectory.u, full=True
+    )
+    np.testing.assert_array_equal(x[:, :4], trajectory.signals["x_hat"])
+    np.testing.assert_allclose(x[-1, 4:], [0.0, 0.1], rtol=0, atol=0.01)
+    assert np.sqrt(P[-1, 5, 5]) < 0.01  # and it knows it: the prior std was 0.1
+    # Its prediction at theta = 0 is the plain filter's, and its theta columns are the mass sensitivity.
+    plain = dataclasses.replace(ekf, estimate_masses=False)
+    z, u = np.array([2.5, -3.0, 0.7, 6.0]), 2.0
+    z_next, A = ekf.propagate(np.concatenate([z, [0.0, 0.0]]), u)
+    x_plain, G = plain.propagate(z, u)
+    np.testing.assert_array_equal(z_next[:4], x_plain)
+    np.testing.assert_array_equal(A[:4, :4], G)
+    np.testing.assert_array_equal(A[:4, 4:], plain.mass_sensitivity(z, u))
+    np.testing.assert_array_equal(A[4:], np.hstack([np.zeros((2, 4)), np.eye(2)]))

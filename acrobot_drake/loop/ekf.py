@@ -34,6 +34,19 @@ parameter error as white noise, so it widens the covariance where the model is l
 rather than estimating the masses (an augmented state would): a heuristic, measured in
 docs/swingup.md.
 
+**Estimating the masses** (``estimate_masses``, off by default). Instead of widening W, the
+filter can carry theta = (theta_1, theta_2) as two more states, a random walk of std
+``mass_walk_std`` per period, with the prior theta = 0 and std ``mass_scale_std``::
+
+    [x; theta]_{k+1} = [F_theta(x_k, u_k); theta_k],   A = [[G, G_theta], [0, I]],
+    P⁻ = A P A^T + blockdiag(W, mass_walk_std^2 I),     y_k = [C, 0] [x; theta] + v_k,
+
+F_theta the RK4 step of the model with link i's mass and central inertia times (1 + theta_i),
+G its Jacobian in x (exact) and G_theta its derivative in theta (central differences, step 1e-4).
+The estimate the loop sees is the x part; theta is the filter's own (clipped to +-0.5). Moving,
+the readings tell the masses apart (measured in docs/swingup.md); at rest at the upright they do
+not, and theta keeps its last value.
+
 V is the encoders' error variance as the scenario states it (``measurement_noise_std``; the
 honest value is noise_std^2 + delta^2 / 12, delta one count: the rounding error is uniform on
 one count). The torque u is the one the plant received on [t_{k-1}, t_k) (after saturation and
@@ -85,6 +98,8 @@ class ExtendedKalmanFilter:
         V: (2, 2) measurement noise covariance, rad^2.
         delay_steps: 0 (output x̂_{k|k}) or 1 (output x̂_{k|k-1}, readings one period old).
         mass_scale_std: (2,) the links' relative mass uncertainty (0: none; module docstring).
+        estimate_masses: carry the mass scales as states (module docstring) instead of widening W.
+        mass_walk_std: with ``estimate_masses``, the per-period std of their random walk (dimensionless).
     """
 
     model: AcrobotModel
@@ -94,6 +109,31 @@ class ExtendedKalmanFilter:
     V: np.ndarray
     delay_steps: int
     mass_scale_std: tuple[float, float] = (0.0, 0.0)
+    estimate_masses: bool = False
+    mass_walk_std: float = 0.0
+
+    #: |theta_i| <= this: the estimated mass scales stay within +-50% of the URDF's.
+    MASS_SCALE_BOUND = 0.5
+
+    @property
+    def size(self) -> int:
+        """The filter's state size: 4, or 6 with the mass scales."""
+        return 6 if self.estimate_masses else 4
+
+    def initial_state(self, initial_estimate) -> np.ndarray:
+        """(size,) the filter's state before the first reading: the estimate (4,), and theta = 0."""
+        x = np.asarray(initial_estimate, dtype=float)
+        return np.concatenate([x, np.zeros(2)]) if self.estimate_masses else x.copy()
+
+    def initial_covariance(self, initial_std) -> np.ndarray:
+        """(size, size) its covariance: diag(initial_std^2), and diag(mass_scale_std^2) for theta."""
+        P = initial_covariance(initial_std)
+        if not self.estimate_masses:
+            return P
+        out = np.zeros((6, 6))
+        out[:4, :4] = P
+        out[4:, 4:] = np.diag(np.square(self.mass_scale_std))
+        return out
 
     @classmethod
     def make(
@@ -106,6 +146,8 @@ class ExtendedKalmanFilter:
         substeps: int = 1,
         model: AcrobotModel | None = None,
         mass_scale_std=(0.0, 0.0),
+        estimate_masses: bool = False,
+        mass_walk_std: float = 0.0,
     ) -> "ExtendedKalmanFilter":
         """The filter for a period dt (s), per-period process noise std (4,) (rad, rad/s), encoder
         noise std (2,) (rad, > 0), readings 0 or 1 period late, the links' relative mass uncertainty
@@ -122,6 +164,10 @@ class ExtendedKalmanFilter:
         s = np.asarray(mass_scale_std, dtype=float)
         if s.shape != (2,) or not np.all(np.isfinite(s)) or np.any(s < 0):
             raise ValueError(f"mass_scale_std must be 2 finite numbers >= 0, got {mass_scale_std!r}")
+        if estimate_masses and not np.all(s > 0):
+            raise ValueError(f"estimate_masses needs mass_scale_std > 0 (the prior std), got {mass_scale_std!r}")
+        if not (np.isfinite(mass_walk_std) and mass_walk_std >= 0):
+            raise ValueError(f"mass_walk_std must be a finite number >= 0, got {mass_walk_std!r}")
         return cls(
             model=model or AcrobotModel.from_plant(),
             dt=float(dt),
@@ -130,29 +176,46 @@ class ExtendedKalmanFilter:
             V=np.diag(v**2),
             delay_steps=int(delay_steps),
             mass_scale_std=(float(s[0]), float(s[1])),
+            estimate_masses=bool(estimate_masses),
+            mass_walk_std=float(mass_walk_std),
         )
 
+    def scaled_model(self, theta) -> AcrobotModel:
+        """The model with link i's mass and central inertia times (1 + theta_i)."""
+        m, (a, b) = self.model, (float(theta[0]), float(theta[1]))
+        return dataclasses.replace(m, m1=m.m1 * (1 + a), J1=m.J1 * (1 + a), m2=m.m2 * (1 + b), J2=m.J2 * (1 + b))
+
     def propagate(self, x: np.ndarray, u: float) -> tuple[np.ndarray, np.ndarray]:
-        """F(x, u) (4,) and G = dF/dx (4, 4): ``substeps`` RK4 steps of dt / substeps, u (N*m) held."""
+        """F(x, u) (4,) and G = dF/dx (4, 4): ``substeps`` RK4 steps of dt / substeps, u (N*m) held.
+        With ``estimate_masses`` x is (6,) [state, theta]: (F_theta(x, u), theta) and A (6, 6)."""
         h = self.dt / self.substeps
+        if self.estimate_masses:
+            theta = np.asarray(x[4:], dtype=float)
+            model, z = self.scaled_model(theta), np.asarray(x[:4], dtype=float)
+        else:
+            model, z = self.model, x
         G = np.eye(4)
         for _ in range(self.substeps):
-            x, J = self.model.rk4_step_and_jacobians(x, u, h)
+            z, J = model.rk4_step_and_jacobians(z, u, h)
             G = J[:, :4] @ G
-        return x, G
+        if not self.estimate_masses:
+            return z, G
+        A = np.eye(6)
+        A[:4, :4] = G
+        A[:4, 4:] = self.mass_sensitivity(x[:4], u, theta=theta)
+        return np.concatenate([z, theta]), A
 
-    def mass_sensitivity(self, x: np.ndarray, u: float) -> np.ndarray:
-        """(4, 2) G_theta = dF/dtheta at (x, u): F's change per relative error of link 1's and link 2's
-        mass and central inertia (scaled together), by central differences with step 1e-4."""
+    def mass_sensitivity(self, x: np.ndarray, u: float, *, theta=(0.0, 0.0)) -> np.ndarray:
+        """(4, 2) G_theta = dF/dtheta at (x, u) and the mass scales theta (default: the URDF's): F's change per
+        relative error of link 1's and link 2's mass and central inertia (scaled together), by central
+        differences with step 1e-4."""
         step, h, columns = 1e-4, self.dt / self.substeps, []
-        for mass, inertia in (("m1", "J1"), ("m2", "J2")):
+        for i in range(2):
             ends = []
             for sign in (1.0, -1.0):
-                scale = 1.0 + sign * step
-                model = dataclasses.replace(
-                    self.model,
-                    **{mass: getattr(self.model, mass) * scale, inertia: getattr(self.model, inertia) * scale},
-                )
+                shifted = np.array(theta, dtype=float)
+                shifted[i] += sign * step
+                model = self.scaled_model(shifted)
                 z = np.asarray(x, dtype=float)
                 for _ in range(self.substeps):
                     z = model.rk4_step(z, u, h)
@@ -161,7 +224,13 @@ class ExtendedKalmanFilter:
         return np.column_stack(columns)
 
     def process_noise(self, x: np.ndarray, u: float) -> np.ndarray:
-        """(4, 4) the covariance a prediction from (x, u) adds: W, plus the mass uncertainty's term if set."""
+        """The covariance a prediction from (x, u) adds: W (4, 4), plus the mass uncertainty's term if set;
+        with ``estimate_masses`` blockdiag(W, mass_walk_std^2 I) (6, 6)."""
+        if self.estimate_masses:
+            Q = np.zeros((6, 6))
+            Q[:4, :4] = self.W
+            Q[4:, 4:] = self.mass_walk_std**2 * np.eye(2)
+            return Q
         if not any(self.mass_scale_std):
             return self.W
         G_theta = self.mass_sensitivity(x, u)
@@ -173,16 +242,24 @@ class ExtendedKalmanFilter:
         P_next = G @ P @ G.T + self.process_noise(x, u)
         return x_next, 0.5 * (P_next + P_next.T)
 
+    @property
+    def C(self) -> np.ndarray:
+        """(2, size) the measurement matrix of the filter's state: the angles."""
+        return C_ANGLES if not self.estimate_masses else np.hstack([C_ANGLES, np.zeros((2, 2))])
+
     def gain(self, P_prior: np.ndarray) -> np.ndarray:
-        """(4, 2) L = P⁻ C^T (C P⁻ C^T + V)^-1, the measurement-update gain for a prior covariance."""
-        S = C_ANGLES @ P_prior @ C_ANGLES.T + self.V
-        return np.linalg.solve(S, C_ANGLES @ P_prior).T  # S and P⁻ are symmetric
+        """(size, 2) L = P⁻ C^T (C P⁻ C^T + V)^-1, the measurement-update gain for a prior covariance."""
+        C = self.C
+        S = C @ P_prior @ C.T + self.V
+        return np.linalg.solve(S, C @ P_prior).T  # S and P⁻ are symmetric
 
     def correct(self, x: np.ndarray, P: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The posterior (x̂ (4,), P (4, 4)) of a prior (x, P) and a reading y (2,), rad."""
-        L = self.gain(P)
-        x_post = x + L @ wrap_angle(np.asarray(y, dtype=float) - C_ANGLES @ x)
-        I_LC = np.eye(4) - L @ C_ANGLES
+        """The posterior (x̂ (size,), P (size, size)) of a prior (x, P) and a reading y (2,), rad."""
+        L, C = self.gain(P), self.C
+        x_post = x + L @ wrap_angle(np.asarray(y, dtype=float) - C @ x)
+        if self.estimate_masses:
+            x_post[4:] = np.clip(x_post[4:], -self.MASS_SCALE_BOUND, self.MASS_SCALE_BOUND)
+        I_LC = np.eye(self.size) - L @ C
         P_post = I_LC @ P @ I_LC.T + L @ self.V @ L.T
         return x_post, 0.5 * (P_post + P_post.T)
 
@@ -225,18 +302,25 @@ class ExtendedKalmanFilter:
             delay_steps=scenario.sensors.delay_steps,
             substeps=cfg.substeps,
             mass_scale_std=np.asarray(cfg.mass_scale_std, dtype=float),
+            estimate_masses=bool(cfg.estimate_masses),
+            mass_walk_std=float(cfg.mass_walk_std),
         )
 
-    def replay(self, x0, P0, readings, u) -> tuple[np.ndarray, np.ndarray]:
-        """The filter run offline from (x0 (4,), P0 (4, 4)) over logged readings (K, 2) and the applied torques
-        u (K,) (u[k] on [t_k, t_k+1)), as the Drake system runs it: the estimates (K, 4) and covariances (K, 4, 4)."""
-        x, P = np.asarray(x0, dtype=float), np.asarray(P0, dtype=float)
+    def replay(self, x0, P0, readings, u, *, full: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """The filter run offline from the initial estimate x0 (4,) and its covariance P0 (4, 4) over logged
+        readings (K, 2) and the applied torques u (K,) (u[k] on [t_k, t_k+1)), as the Drake system runs it: the
+        estimates (K, 4) and covariances (K, 4, 4) of the state; ``full``: of the filter's whole state (size)."""
+        x = self.initial_state(x0)
+        P = np.asarray(P0, dtype=float)
+        if self.estimate_masses:
+            P = np.block([[P, np.zeros((4, 2))], [np.zeros((2, 4)), np.diag(np.square(self.mass_scale_std))]])
         xs, Ps = [], []
         for k, y in enumerate(readings):
             x, P = self.step(x, P, y, u[k - 1] if k else 0.0, first=k == 0)
             xs.append(x)
             Ps.append(P)
-        return np.array(xs), np.array(Ps)
+        xs, Ps = np.array(xs), np.array(Ps)
+        return (xs, Ps) if full else (xs[:, :4], Ps[:, :4, :4])
 
 
 def initial_covariance(initial_std) -> np.ndarray:
@@ -253,10 +337,11 @@ class ExtendedKalmanFilterSystem(LeafSystem):
             [t_{k-1}, t_k).
         output ``x_hat`` (4): the estimate used at t_k, public order (direct feedthrough from
             ``y`` and ``u``).
-        output ``posterior`` (20): that estimate and its covariance (row-major), computed once per
+        output ``posterior`` (size + size^2): the filter's state and covariance (row-major), computed once per
             sample (Drake caches an output port's value) and read by ``x_hat`` and the update.
 
-    State: two discrete vectors, the estimate (4) and the covariance (16, row-major), the memory
+    State: two discrete vectors, the filter's state (4, or 6 with the mass scales) and its covariance
+    (16 or 36, row-major), the memory
     of :meth:`ExtendedKalmanFilter.step`.
     """
 
@@ -272,9 +357,10 @@ class ExtendedKalmanFilterSystem(LeafSystem):
         self._dt = ekf.dt
         self._y = self.DeclareVectorInputPort("y", 2)
         self._u = self.DeclareVectorInputPort("u", 1)
-        self._x_memory = self.DeclareDiscreteState(np.asarray(initial_estimate, dtype=float))
-        self._P_memory = self.DeclareDiscreteState(initial_covariance(initial_std).ravel())
-        self._posterior = self.DeclareVectorOutputPort("posterior", 20, self._calc_posterior)
+        n = ekf.size
+        self._x_memory = self.DeclareDiscreteState(ekf.initial_state(initial_estimate))
+        self._P_memory = self.DeclareDiscreteState(ekf.initial_covariance(initial_std).ravel())
+        self._posterior = self.DeclareVectorOutputPort("posterior", n + n * n, self._calc_posterior)
         self.DeclareVectorOutputPort("x_hat", 4, self._calc_estimate)
         self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self._dt, offset_sec=0.0, update=self._update)
 
@@ -284,11 +370,12 @@ class ExtendedKalmanFilterSystem(LeafSystem):
 
     def set_initial_estimate(self, context, initial_estimate: np.ndarray) -> None:
         """Starts this filter's run in ``context`` (its own) from another initial estimate (4,)."""
-        context.get_mutable_discrete_state(self._x_memory).SetFromVector(np.asarray(initial_estimate, dtype=float))
+        context.get_mutable_discrete_state(self._x_memory).SetFromVector(self._ekf.initial_state(initial_estimate))
 
     def _calc_posterior(self, context, output: BasicVector) -> None:
         x = context.get_discrete_state(self._x_memory).get_value()
-        P = context.get_discrete_state(self._P_memory).get_value().reshape(4, 4)
+        n = self._ekf.size
+        P = context.get_discrete_state(self._P_memory).get_value().reshape(n, n)
         first = round(context.get_time() / self._dt) == 0
         x, P = self._ekf.step(x, P, self._y.Eval(context), float(self._u.Eval(context)[0]), first=first)
         output.SetFromVector(np.concatenate([x, P.ravel()]))
@@ -298,5 +385,6 @@ class ExtendedKalmanFilterSystem(LeafSystem):
 
     def _update(self, context, discrete_state) -> None:
         posterior = self._posterior.Eval(context)
-        discrete_state.get_mutable_vector(self._x_memory).SetFromVector(posterior[:4])
-        discrete_state.get_mutable_vector(self._P_memory).SetFromVector(posterior[4:])
+        n = self._ekf.size
+        discrete_state.get_mutable_vector(self._x_memory).SetFromVector(posterior[:n])
+        discrete_state.get_mutable_vector(self._P_memory).SetFromVector(posterior[n:])

@@ -86,6 +86,11 @@ class EstimatorConfig:
             adds to W what that uncertainty moves the predicted state by over the period,
             G_theta diag(mass_scale_std^2) G_theta^T (:mod:`acrobot_drake.loop.ekf`); the
             default 0 adds nothing.
+        estimate_masses: ``ekf`` only: carry the two mass scales as states of the filter
+            (a random walk; prior 0 with std ``mass_scale_std``, which must then be > 0)
+            instead of widening W by them (:mod:`acrobot_drake.loop.ekf`).
+        mass_walk_std: ``ekf`` only, with ``estimate_masses``: the per-period std of the
+            mass scales' random walk (dimensionless, >= 0).
     """
 
     enabled: bool = False
@@ -96,12 +101,14 @@ class EstimatorConfig:
     initial_std: list[float] = dataclasses.field(default_factory=lambda: [0.05, 0.05, 0.05, 0.05])
     substeps: int = 1
     mass_scale_std: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0])
+    estimate_masses: bool = False
+    mass_walk_std: float = 0.0
 
 
 C_ANGLES: np.ndarray = np.eye(4)[list(ANGLE_INDICES)]
 
 #: EstimatorConfig fields only the ``ekf`` kind reads (the steady-state filter refuses them set).
-EKF_ONLY_FIELDS: tuple[str, ...] = ("initial_std", "substeps", "mass_scale_std")
+EKF_ONLY_FIELDS: tuple[str, ...] = ("initial_std", "substeps", "mass_scale_std", "estimate_masses", "mass_walk_std")
 
 #: The estimator kinds: the steady-state filter designed at the upright, and the
 #: extended Kalman filter on the nonlinear model (:mod:`acrobot_drake.loop.ekf`).
@@ -331,7 +338,16 @@ class OutputFeedback(LoopFeature):
         check_choice(estimator.kind, "estimator.kind", ESTIMATOR_KINDS)
         check_vector(estimator.initial_std, "estimator.initial_std", 4, nonnegative=True)
         check_int(estimator.substeps, "estimator.substeps", minimum=1)
-        check_vector(estimator.mass_scale_std, "estimator.mass_scale_std", 2, nonnegative=True)
+        mass_std = check_vector(estimator.mass_scale_std, "estimator.mass_scale_std", 2, nonnegative=True)
+        check_bool(estimator.estimate_masses, "estimator.estimate_masses")
+        check_positive(estimator.mass_walk_std, "estimator.mass_walk_std", allow_zero=True)
+        if estimator.estimate_masses and not np.all(mass_std > 0):
+            raise ScenarioError(
+                f"estimator.estimate_masses needs estimator.mass_scale_std > 0 (the prior std of the mass scales), "
+                f"got {estimator.mass_scale_std!r}"
+            )
+        if estimator.mass_walk_std != 0 and not estimator.estimate_masses:
+            raise ScenarioError("estimator.mass_walk_std is set but applies only with estimator.estimate_masses: true")
         if estimator.kind != "ekf":
             # The steady-state filter has no covariance to start or model to integrate:
             # these settings would silently do nothing.

@@ -72,17 +72,21 @@ def replay_ekf(scenario, trajectory) -> tuple[np.ndarray, np.ndarray]:
     )
 
 
-def ekf_gains(scenario, x_hat: np.ndarray, P: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """(K, 4, 2) the EKF's measurement-update gain at each step of a replay (estimates x_hat (K, 4) and
-    covariances P (K, 4, 4) of readings taken with no delay); row 0 uses the initial covariance as the prior."""
+def ekf_gains(scenario, trajectory) -> np.ndarray:
+    """(K, 4, 2) the EKF's measurement-update gain on the state at each step, replayed from a run's logged
+    readings (taken with no delay) and torques; row 0 uses the initial covariance as the prior."""
     if scenario.sensors.delay_steps != 0:
         raise ScenarioError("the gain comparison is for readings with no delay (sensors.delay_steps: 0)")
+    cfg = scenario.estimator
     ekf = ExtendedKalmanFilter.for_scenario(scenario)
-    gains = [ekf.gain(initial_covariance(scenario.estimator.initial_std))]
-    for k in range(1, len(x_hat)):
-        _, prior = ekf.predict(x_hat[k - 1], P[k - 1], u[k - 1])
+    x, P = ekf.replay(
+        cfg.initial_estimate, initial_covariance(cfg.initial_std), trajectory.signals["y"], trajectory.u, full=True
+    )
+    gains = [ekf.gain(ekf.initial_covariance(cfg.initial_std))]
+    for k in range(1, len(x)):
+        _, prior = ekf.predict(x[k - 1], P[k - 1], trajectory.u[k - 1])
         gains.append(ekf.gain(prior))
-    return np.array(gains)
+    return np.array(gains)[:, :4, :]
 
 
 def table(label: str, e: np.ndarray, mode: np.ndarray | None) -> None:
@@ -159,7 +163,7 @@ def main(argv: list[str] | None = None) -> None:
             measurement_noise_std=np.asarray(cfg.measurement_noise_std),
             delay_steps=0,
         ).L
-        gaps = np.linalg.norm(ekf_gains(scenario, x_replay, P, ekf_run.u) - L_ss, axis=(1, 2)) / np.linalg.norm(L_ss)
+        gaps = np.linalg.norm(ekf_gains(scenario, ekf_run) - L_ss, axis=(1, 2)) / np.linalg.norm(L_ss)
         t_off = ekf_run.t - ekf_run.t[handed[0]]
         for label, rows in (("first second", (t_off >= 0) & (t_off < 1.0)), ("after 5 s", t_off >= 5.0)):
             if rows.any():
