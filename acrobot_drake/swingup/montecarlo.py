@@ -49,6 +49,7 @@ class StartOutcome:
         swing_up_s: first logged time with mode != 0, s, or None (never handed off).
         mode_changes: steps at which the mode changed. peak_abs_u: max |u|, N*m.
         stop_reason: None, or why the run stopped early (``runaway``, ...).
+        fallbacks: steps at which the controller applied its fallback policy (the logged ``fallback``).
     """
 
     x0: tuple
@@ -57,6 +58,7 @@ class StartOutcome:
     mode_changes: int
     peak_abs_u: float
     stop_reason: str | None
+    fallbacks: int = 0
 
 
 def run_starts(scenario, name: str, starts: np.ndarray, progress=None) -> list[StartOutcome]:
@@ -84,6 +86,9 @@ def run_starts(scenario, name: str, starts: np.ndarray, progress=None) -> list[S
                 mode_changes=int(modes.get("mode_changes", 0)),
                 peak_abs_u=float(np.abs(trajectory.u).max()),
                 stop_reason=trajectory.stop_reason,
+                fallbacks=int(np.count_nonzero(trajectory.signals["fallback"]))
+                if "fallback" in trajectory.signals
+                else 0,
             )
         )
         if progress is not None:
@@ -119,7 +124,8 @@ def summary(outcomes: list[StartOutcome]) -> str:
         )
     lines.append(
         f"peak |u| {max(o.peak_abs_u for o in outcomes):.3f} N*m; "
-        f"runs with more than one mode change: {sum(o.mode_changes > 1 for o in outcomes)}"
+        f"runs with more than one mode change: {sum(o.mode_changes > 1 for o in outcomes)}; "
+        f"fallback steps: {sum(o.fallbacks for o in outcomes)}"
     )
     return "\n".join(lines)
 
@@ -136,6 +142,7 @@ CSV_COLUMNS = (
     "mode_changes",
     "peak_abs_u",
     "stop_reason",
+    "fallbacks",
 )
 
 
@@ -153,7 +160,7 @@ def write_csv(path, results: dict[str, list[StartOutcome]]) -> None:
                 entry = "" if o.swing_up_s is None else f"{o.swing_up_s:.2f}"
                 writer.writerow(
                     [name, i, *(f"{v:.9g}" for v in o.x0), int(o.balanced), entry, o.mode_changes]
-                    + [f"{o.peak_abs_u:.6g}", o.stop_reason or ""]
+                    + [f"{o.peak_abs_u:.6g}", o.stop_reason or "", o.fallbacks]
                 )
 
 
