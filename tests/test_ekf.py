@@ -24,7 +24,8 @@ def _noise(scenario):
     return np.asarray(cfg.process_noise_std, dtype=float), np.asarray(cfg.measurement_noise_std, dtype=float)
 
 
-def _ekf(scenario, delay_steps=None, substeps=None) -> ExtendedKalmanFilter:
+def _ekf(scenario, delay_steps=None, substeps=None, plain=False) -> ExtendedKalmanFilter:
+    """The scenario's filter built from its fields (``plain``: without the mass estimate, 4 states)."""
     w, v = _noise(scenario)
     return ExtendedKalmanFilter.make(
         dt=scenario.dt,
@@ -33,6 +34,8 @@ def _ekf(scenario, delay_steps=None, substeps=None) -> ExtendedKalmanFilter:
         delay_steps=scenario.sensors.delay_steps if delay_steps is None else delay_steps,
         substeps=scenario.estimator.substeps if substeps is None else substeps,
         mass_scale_std=scenario.estimator.mass_scale_std,
+        estimate_masses=scenario.estimator.estimate_masses and not plain,
+        mass_walk_std=0.0 if plain else scenario.estimator.mass_walk_std,
     )
 
 
@@ -76,7 +79,7 @@ def test_gain_at_the_upright_converges_to_the_steady_state_kalman_gain(delay_ste
 
 
 def test_prediction_jacobian_with_substeps_equals_finite_differences():
-    ekf = _ekf(load_scenario(SCENARIO), substeps=3)
+    ekf = _ekf(load_scenario(SCENARIO), substeps=3, plain=True)
     x, u = np.array([2.5, -3.0, 0.7, 6.0]), 2.0  # a swinging state, far from upright
     _, G = ekf.propagate(x, u)
     h = 1e-6
@@ -87,8 +90,8 @@ def test_prediction_jacobian_with_substeps_equals_finite_differences():
     # derivative, rounding ~1e-16 / 1e-6 = 1e-10; 1e-7 bounds both with margin.
     np.testing.assert_allclose(G, G_fd, rtol=0, atol=1e-7)
     # Three substeps of dt/3 match the finer model better than one step, not identically.
-    one = _ekf(load_scenario(SCENARIO), substeps=1).propagate(x, u)[0]
-    fine = _ekf(load_scenario(SCENARIO), substeps=30).propagate(x, u)[0]
+    one = _ekf(load_scenario(SCENARIO), substeps=1, plain=True).propagate(x, u)[0]
+    fine = _ekf(load_scenario(SCENARIO), substeps=30, plain=True).propagate(x, u)[0]
     assert np.abs(ekf.propagate(x, u)[0] - fine).max() < np.abs(one - fine).max()
 
 
@@ -117,7 +120,7 @@ def test_mass_sensitivity_is_the_plants_under_the_scenarios_model_error():
     from acrobot_drake.loop.model_error import ModelErrorConfig, apply_model_error
     from acrobot_drake.plant import make_plant
 
-    ekf = _ekf(load_scenario(SCENARIO))
+    ekf = _ekf(load_scenario(SCENARIO), plain=True)
     x, u = np.array([2.5, -3.0, 0.7, 6.0]), 2.0  # a swinging state
     G_theta = ekf.mass_sensitivity(x, u)
     plant = make_plant()
@@ -144,7 +147,7 @@ def test_mass_sensitivity_is_the_plants_under_the_scenarios_model_error():
 def test_angles_wrap_across_pi():
     # Hanging near q1 = pi: a reading just past -pi and a prior just below pi are 2 mrad
     # apart, and the correction moves the estimate by a fraction of 2 mrad, not of 2 pi.
-    ekf = _ekf(load_scenario(SCENARIO))
+    ekf = _ekf(load_scenario(SCENARIO), plain=True)
     P = initial_covariance([0.05] * 4)
     x = np.array([np.pi - 1e-3, 0.0, 0.0, 0.0])
     x_post, _ = ekf.step(x, P, np.array([-np.pi + 1e-3, 0.0]), 0.0, first=True)
@@ -183,13 +186,13 @@ def test_ekf_error_is_consistent_with_its_covariance_along_the_swing(swing):
         rows = rows & (np.arange(len(mode)) >= 50)  # past the first 0.5 s of P_0's transient
         # For a consistent filter e^T P^-1 e is chi-square with 4 degrees of freedom: mean 4.
         # The errors are autocorrelated and the filter is conservative by design (W is a margin:
-        # the simulated plant has no process noise), measured 1.6 (swing-up) and 1.8 (balance);
-        # an overconfident filter (here, the upright one swinging) is off by orders of magnitude.
+        # the simulated plant has no process noise), measured 1.9 (swing-up) and 1.9 (balance) with the
+        # masses estimated; an overconfident filter (here, the upright one swinging) is off by orders of magnitude.
         assert 1.0 <= nees[rows].mean() <= 6.0, f"{phase}: mean NEES {nees[rows].mean():.3f}"
         # The chi-square(4) 99.9% quantile is 18.47: beyond it in at most 1% of the steps.
         assert (nees[rows] > 18.47).mean() <= 0.01, phase
         # Per coordinate, the RMS error against the filter's own predicted std: measured
-        # 0.47-0.94; within [0.3, 1.5] allows the design margin and no overconfidence.
+        # 0.57-0.92; within [0.3, 1.5] allows the design margin and no overconfidence.
         ratio = np.sqrt((e[rows] ** 2).mean(0)) / np.sqrt(np.einsum("kii->ki", P[rows]).mean(0))
         assert np.all((ratio >= 0.3) & (ratio <= 1.5)), f"{phase}: RMS / predicted std {ratio}"
     # The steady-state filter on the same readings: off by orders of magnitude while swinging.
@@ -244,15 +247,20 @@ def test_same_seed_same_bits_from_a_fresh_context():
     assert not np.array_equal(other.signals["x_hat"], first.signals["x_hat"])
     # And back: the first seed's run again, bit for bit.
     assert_same_logs(first, run(built, scenario=scenario))
-    # The filter's memory is the estimate (4) and covariance (16), declared in the Context.
+    # The filter's memory is its state (4, and the 2 mass scales) and covariance, declared in the Context.
     context = built.diagram.CreateDefaultContext()
     kalman = built.loop.systems["kalman_filter"]
     sub = kalman.GetMyContextFromRoot(context)
     assert sub.num_discrete_state_groups() == 2
-    np.testing.assert_array_equal(sub.get_discrete_state(0).get_value(), scenario.estimator.initial_estimate)
+    ekf = ExtendedKalmanFilter.for_scenario(scenario)
+    assert ekf.size == 6
     np.testing.assert_array_equal(
-        sub.get_discrete_state(1).get_value(), initial_covariance(scenario.estimator.initial_std).ravel()
+        sub.get_discrete_state(0).get_value(), np.concatenate([scenario.estimator.initial_estimate, [0.0, 0.0]])
     )
+    P0 = np.zeros((6, 6))
+    P0[:4, :4] = initial_covariance(scenario.estimator.initial_std)
+    P0[4:, 4:] = np.diag(np.square(scenario.estimator.mass_scale_std))
+    np.testing.assert_array_equal(sub.get_discrete_state(1).get_value(), P0.ravel())
 
 
 @pytest.mark.parametrize(
@@ -308,16 +316,20 @@ def test_estimation_commands_gains_rebuild_the_logged_estimates():
     from acrobot_drake.swingup.estimation import ekf_gains, replay_ekf
 
     scenario = merge_yaml(load_scenario(SCENARIO), "{duration: 1.0}")
-    assert any(scenario.estimator.mass_scale_std)
+    assert scenario.estimator.estimate_masses
     scenario, _, trajectory = _run(scenario)
-    x_hat, P = replay_ekf(scenario, trajectory)
+    x_hat, _ = replay_ekf(scenario, trajectory)
     np.testing.assert_array_equal(x_hat, trajectory.signals["x_hat"])
-    gains = ekf_gains(scenario, trajectory)
+    gains = ekf_gains(scenario, trajectory)  # (K, 4, 2): the state rows of the filter's gain
     ekf = ExtendedKalmanFilter.for_scenario(scenario)
+    cfg = scenario.estimator
+    z, _ = ekf.replay(
+        cfg.initial_estimate, initial_covariance(cfg.initial_std), trajectory.signals["y"], trajectory.u, full=True
+    )
     y = trajectory.signals["y"]
     for k in range(1, len(x_hat)):
-        prior, _ = ekf.propagate(x_hat[k - 1], trajectory.u[k - 1])
-        rebuilt = wrap_angles(prior + gains[k] @ wrap_angle(y[k] - C_ANGLES @ prior))
+        prior, _ = ekf.propagate(z[k - 1], trajectory.u[k - 1])
+        rebuilt = wrap_angles(prior[:4] + gains[k] @ wrap_angle(y[k] - C_ANGLES @ prior[:4]))
         np.testing.assert_allclose(rebuilt, x_hat[k], rtol=0, atol=1e-12)
 
 

@@ -31,7 +31,9 @@ estimator:
   # swing-up Monte Carlo perturbs each coordinate of the start by 0.05).
   initial_estimate: [3.14159, 0.0, 0.0, 0.0]
   initial_std: [0.05, 0.05, 0.05, 0.05]
-  # The filter allows for each link's mass (and central inertia) being 10% off the
-  # URDF's: each prediction widens its covariance by what such an error moves the
-  # state over one period (large while swinging, zero at the upright at rest).
+  # The filter allows for each link's mass (and central inertia) being off the
+  # URDF's by 10% (prior std) and estimates the two mass scales as states of its
+  # own, a random walk of 1e-4 per period (docs/swingup.md).
   mass_scale_std: [0.1, 0.1]
+  estimate_masses: true
+  mass_walk_std: 1.0e-4
