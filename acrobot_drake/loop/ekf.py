@@ -311,9 +311,8 @@ class ExtendedKalmanFilter:
         readings (K, 2) and the applied torques u (K,) (u[k] on [t_k, t_k+1)), as the Drake system runs it: the
         estimates (K, 4) and covariances (K, 4, 4) of the state; ``full``: of the filter's whole state (size)."""
         x = self.initial_state(x0)
-        P = np.asarray(P0, dtype=float)
-        if self.estimate_masses:
-            P = np.block([[P, np.zeros((4, 2))], [np.zeros((2, 4)), np.diag(np.square(self.mass_scale_std))]])
+        P = self.initial_covariance(np.zeros(4))  # the mass scales' prior, if any; the state's is P0
+        P[:4, :4] = P0
         xs, Ps = [], []
         for k, y in enumerate(readings):
             x, P = self.step(x, P, y, u[k - 1] if k else 0.0, first=k == 0)

@@ -47,15 +47,21 @@ def errors(x: np.ndarray, x_hat: np.ndarray) -> np.ndarray:
     return wrap_angles(x - x_hat)
 
 
-def replay_steady_state(scenario, trajectory) -> np.ndarray:
-    """The upright steady-state filter's estimates (K, 4) on a run's logged readings and torques."""
+def steady_state_design(scenario):
+    """The upright steady-state filter with the scenario's noise model and sensor delay."""
     cfg = scenario.estimator
-    design = design_kalman(
+    return design_kalman(
         model=upright_linear_model(scenario.dt),
         process_noise_std=np.asarray(cfg.process_noise_std),
         measurement_noise_std=np.asarray(cfg.measurement_noise_std),
         delay_steps=scenario.sensors.delay_steps,
     )
+
+
+def replay_steady_state(scenario, trajectory) -> np.ndarray:
+    """The upright steady-state filter's estimates (K, 4) on a run's logged readings and torques."""
+    cfg = scenario.estimator
+    design = steady_state_design(scenario)
     memory = design.initial_memory(np.asarray(cfg.initial_estimate))
     out = []
     for k, y in enumerate(trajectory.signals["y"]):
@@ -152,22 +158,16 @@ def main(argv: list[str] | None = None) -> None:
                 f"  EKF NEES e^T P^-1 e, {part}: mean {nees[rows].mean():.3f} (4 if consistent), "
                 f"median {np.median(nees[rows]):.3f}, p99 {np.percentile(nees[rows], 99):.2f}"
             )
-    # The same noise model in the steady-state filter; the EKF's own settings back to their defaults.
-    defaults = EstimatorConfig()
-    ekf_only = {name: getattr(defaults, name) for name in EKF_ONLY_FIELDS}
     if handed.size and scenario.sensors.delay_steps == 0:
-        cfg = scenario.estimator
-        L_ss = design_kalman(
-            model=upright_linear_model(scenario.dt),
-            process_noise_std=np.asarray(cfg.process_noise_std),
-            measurement_noise_std=np.asarray(cfg.measurement_noise_std),
-            delay_steps=0,
-        ).L
+        L_ss = steady_state_design(scenario).L
         gaps = np.linalg.norm(ekf_gains(scenario, ekf_run) - L_ss, axis=(1, 2)) / np.linalg.norm(L_ss)
         t_off = ekf_run.t - ekf_run.t[handed[0]]
         for label, rows in (("first second", (t_off >= 0) & (t_off < 1.0)), ("after 5 s", t_off >= 5.0)):
             if rows.any():
                 print(f"  EKF gain vs the steady-state gain after the hand-off, {label}: max {gaps[rows].max():.2%}")
+    # The same noise model in the steady-state filter; the EKF's own settings back to their defaults.
+    defaults = EstimatorConfig()
+    ekf_only = {name: getattr(defaults, name) for name in EKF_ONLY_FIELDS}
     steady = dataclasses.replace(
         scenario, estimator=dataclasses.replace(scenario.estimator, kind="steady_state", **ekf_only)
     )
