@@ -138,7 +138,6 @@ def write_results(
             inside[destination.name] = write
         else:
             outside[destination] = write
-    staged: list[tuple[Path, Path]] = []
     names: list[str] = []
 
     def fill(folder: Path) -> None:
@@ -150,27 +149,13 @@ def write_results(
         if written != sorted(names):
             raise RuntimeError(f"internal error: wrote {written}, expected {sorted(names)}")
 
-    try:
+    # Each extra elsewhere is written to its temporary file first; all of them replace their destinations
+    # only when the stack closes without an exception, after the folder is in place.
+    with contextlib.ExitStack() as stack:
         for destination, write in outside.items():
-            if destination.is_dir():
-                raise ScenarioError(f"{str(destination)!r} is a folder; name a file")
-            destination.parent.mkdir(parents=True, exist_ok=True)
-            handle, temporary = tempfile.mkstemp(
-                prefix=f".{destination.stem}-", suffix=destination.suffix, dir=destination.parent
-            )
-            os.close(handle)
-            staged.append((Path(temporary), destination))
-            write(Path(temporary))
-            os.chmod(temporary, 0o666 & ~_umask())  # mkstemp's 0600 -> an ordinary file's mode
+            write(stack.enter_context(atomic_path(destination)))
         replace_folder(out_dir, fill, signature=COMPARE_SIGNATURE)
-        paths = [out_dir / name for name in names]
-        for temporary, destination in staged:
-            os.replace(temporary, destination)
-            paths.append(destination)
-        return paths
-    finally:
-        for temporary, _ in staged:
-            temporary.unlink(missing_ok=True)
+    return [out_dir / name for name in names] + list(outside)
 
 
 @contextlib.contextmanager
